@@ -25,18 +25,40 @@ impl ErrPoint {
         ErrPoint { p, err }
     }
 
-    /// An origin for a ray leaving the surface (geometric normal `n`) towards `w`: pushed along
-    /// `n` just past the error box, then rounded away, so the ray cannot re-hit the surface it
-    /// leaves (pbrt-v4 `OffsetRayOrigin`). Scale-invariant: no fixed epsilon.
+    /// Origins for rays leaving the surface (geometric normal `n`) on either side: pushed along
+    /// `n` just past the error box, then rounded away, so a ray cannot re-hit the surface it
+    /// leaves (pbrt-v4 `OffsetRayOrigin`). Scale-invariant: no fixed epsilon. A vertex computes
+    /// both once, for its light and its BSDF ray.
     #[inline]
-    pub fn offset_towards(&self, n: Vec3, w: Vec3) -> Vec3 {
-        let d = n.abs().dot(self.err);
-        let offset = if w.dot(n) < 0.0 { -d * n } else { d * n };
-        let po = self.p + offset;
+    pub fn origins(&self, n: Vec3) -> Origins {
+        let offset = n.abs().dot(self.err) * n;
+        let (front, back) = (self.p + offset, self.p - offset);
         // One more step of at least an ulp away from the surface per axis (branch-free: a step
         // of |x|·ε moves x by one or two ulps; a zero offset component moves nothing).
-        let step = Vec3::select(offset.cmpeq(Vec3::ZERO), Vec3::ZERO, offset.signum());
-        po + step * po.abs() * f32::EPSILON
+        let step = Vec3::select(offset.cmpeq(Vec3::ZERO), Vec3::ZERO, Vec3::ONE.copysign(offset)) * f32::EPSILON;
+        Origins { front: front + step * front.abs(), back: back - step * back.abs(), n }
+    }
+
+    /// The origin for a ray towards `w` (see `origins`).
+    #[inline]
+    pub fn offset_towards(&self, n: Vec3, w: Vec3) -> Vec3 {
+        self.origins(n).towards(w)
+    }
+}
+
+/// Ray origins on both sides of a surface point; see `ErrPoint::origins`.
+#[derive(Clone, Copy, Debug)]
+pub struct Origins {
+    front: Vec3,
+    back: Vec3,
+    n: Vec3,
+}
+
+impl Origins {
+    /// The origin on `w`'s side of the surface (the front side for a tangent `w`).
+    #[inline]
+    pub fn towards(&self, w: Vec3) -> Vec3 {
+        if w.dot(self.n) < 0.0 { self.back } else { self.front }
     }
 }
 

@@ -41,8 +41,9 @@ pub struct LightSample {
     /// Unit direction from the reference point to the light.
     pub wi: Vec3,
     pub pdf: Pdf,
-    /// The point to trace a shadow ray to, with its geometric normal; `None` is at infinity.
-    pub target: Option<(ErrPoint, Vec3)>,
+    /// Where the shadow ray ends: the light's point, moved off an area light's surface by its
+    /// error bound towards the reference point; `None` is at infinity.
+    pub target: Option<Vec3>,
     /// Index of the chosen light in `LightCollection::lights`.
     pub light: u32,
 }
@@ -139,7 +140,7 @@ impl LightCollection {
                 if !(cos_light > 0.0) || !(pdf.is_finite() && pdf > 0.0) {
                     return None;
                 }
-                Some(LightSample { radiance, wi, pdf: Pdf::SolidAngle(pdf), target: Some((point, n)), light })
+                Some(LightSample { radiance, wi, pdf: Pdf::SolidAngle(pdf), target: Some(point.offset_towards(n, -wi)), light })
             }
             Light::Point { position, intensity } => point_sample(position, intensity, reference, q, light),
             Light::Spot { position, axis, intensity, cos_falloff_start, cos_cutoff } => {
@@ -221,9 +222,9 @@ fn point_sample(position: Vec3, intensity: Vec3, reference: Vec3, q: f32, light:
     if !(dist2 > 0.0) {
         return None;
     }
-    let point = ErrPoint { p: position, err: Vec3::ZERO };
     let wi = d / dist2.sqrt();
-    Some(LightSample { radiance: intensity / dist2, wi, pdf: Pdf::Discrete(q), target: Some((point, -wi)), light })
+    // The light's position is exact: no offset.
+    Some(LightSample { radiance: intensity / dist2, wi, pdf: Pdf::Discrete(q), target: Some(position), light })
 }
 
 #[inline]

@@ -131,20 +131,19 @@ pub struct Material {
     pub surface: Surface,
     /// Emitted radiance `Ke`, front side only; `None` when the material does not emit.
     pub emission: Option<Vec3>,
+    /// The BSDF of an untextured surface, built once rather than at every hit.
+    constant_bsdf: Option<Bsdf>,
 }
 
 /// The material of faces without `usemtl`: Lambertian with albedo `DEFAULT_ALBEDO`.
 impl Default for Material {
     fn default() -> Material {
-        Material {
-            name: "(default)".into(),
-            surface: Surface::Phong {
-                kd: Texture::Constant(Vec3::splat(DEFAULT_ALBEDO)),
-                ks: Vec3::ZERO,
-                exponent: DEFAULT_SHININESS,
-            },
-            emission: None,
-        }
+        let surface = Surface::Phong {
+            kd: Texture::Constant(Vec3::splat(DEFAULT_ALBEDO)),
+            ks: Vec3::ZERO,
+            exponent: DEFAULT_SHININESS,
+        };
+        Material::new("(default)".into(), surface, None)
     }
 }
 
@@ -170,15 +169,27 @@ impl Material {
             _ if exponent > MIRROR_SHININESS => Surface::DiffuseMirror { kd, ks },
             _ => Surface::Phong { kd, ks, exponent },
         };
-        Material {
-            name: m.name.clone(),
-            surface,
-            emission: m.emissive.map(Vec3::from).filter(|e| e.max_element() > 0.0),
+        Material::new(m.name.clone(), surface, m.emissive.map(Vec3::from).filter(|e| e.max_element() > 0.0))
+    }
+
+    fn new(name: String, surface: Surface, emission: Option<Vec3>) -> Material {
+        let mut material = Material { name, surface, emission, constant_bsdf: None };
+        if !material.uses_uv() {
+            material.constant_bsdf = Some(material.build_bsdf(Vec2::ZERO));
+        }
+        material
+    }
+
+    /// The BSDF at a hit point with texture coordinates `uv`.
+    #[inline]
+    pub fn bsdf(&self, uv: Vec2) -> Bsdf {
+        match self.constant_bsdf {
+            Some(bsdf) => bsdf,
+            None => self.build_bsdf(uv),
         }
     }
 
-    #[inline]
-    pub fn bsdf(&self, uv: Vec2) -> Bsdf {
+    fn build_bsdf(&self, uv: Vec2) -> Bsdf {
         match &self.surface {
             Surface::Phong { kd, ks, exponent } => Bsdf::phong(kd.eval(uv), *ks, *exponent),
             Surface::DiffuseMirror { kd, ks } => Bsdf::diffuse_mirror(kd.eval(uv), *ks),

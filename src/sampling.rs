@@ -1,7 +1,7 @@
 //! Random numbers, warps with their densities, discrete distributions and MIS.
 
 use glam::{Vec2, Vec3};
-use std::f32::consts::{FRAC_1_PI, PI};
+use std::f32::consts::{FRAC_1_PI, FRAC_PI_4, PI};
 
 /// A counter-based generator: every value is a hash of (seed, pixel, sample, dimension), so a
 /// render is a pure function of its inputs whatever the thread count or scheduling.
@@ -34,9 +34,13 @@ impl Rng {
         (bits >> 40) as f32 * (1.0 / (1u64 << 24) as f32)
     }
 
+    /// Two uniform values in [0, 1) for dimension `dim`, from disjoint 24-bit fields of one
+    /// hash (every output bit of `mix64` depends on every input bit), so a 2-D draw costs one.
     #[inline]
     pub fn get2(&self, dim: u32) -> [f32; 2] {
-        [self.get(dim), self.get(dim + 1)]
+        let bits = mix64(self.key.wrapping_add((dim as u64 + 1).wrapping_mul(GOLDEN)));
+        const SCALE: f32 = 1.0 / (1u64 << 24) as f32;
+        [(bits >> 40) as f32 * SCALE, ((bits >> 16) & 0xff_ffff) as f32 * SCALE]
     }
 }
 
@@ -67,14 +71,15 @@ impl Pdf {
 }
 
 /// Balance-heuristic weight of a sample drawn with `this` when another strategy could have
-/// drawn the same direction with solid-angle density `other`. Delta samples have weight 1,
-/// since no other strategy can find them; a non-finite weight is zero (Mitsuba).
+/// drawn the same direction with solid-angle density `other()`. Delta samples have weight 1,
+/// since no other strategy can find them, and skip evaluating `other`; a non-finite weight is
+/// zero (Mitsuba).
 #[inline]
-pub fn balance_weight(this: Pdf, other: f32) -> f32 {
+pub fn balance_weight(this: Pdf, other: impl FnOnce() -> f32) -> f32 {
     match this {
         Pdf::Discrete(_) => 1.0,
         Pdf::SolidAngle(p) => {
-            let w = p / (p + other);
+            let w = p / (p + other());
             if w.is_finite() { w } else { 0.0 }
         }
         Pdf::Area(_) => unreachable!("area densities are converted to solid angle before MIS"),
@@ -82,18 +87,29 @@ pub fn balance_weight(this: Pdf, other: f32) -> f32 {
 }
 
 /// Shirley–Chiu concentric map from the unit square to the unit disk (low distortion).
+/// Branch-free: the wedge test picks which coordinate is the radius, and the angle within the
+/// wedge is at most π/4, where a short polynomial gives sine and cosine to f32 precision.
 #[inline]
 pub fn square_to_disk_concentric(u: [f32; 2]) -> Vec2 {
-    let o = Vec2::new(2.0 * u[0] - 1.0, 2.0 * u[1] - 1.0);
-    if o.x == 0.0 && o.y == 0.0 {
+    let (x, y) = (2.0 * u[0] - 1.0, 2.0 * u[1] - 1.0);
+    let swap = x.abs() <= y.abs();
+    let (r, other) = if swap { (y, x) } else { (x, y) };
+    if r == 0.0 {
         return Vec2::ZERO;
     }
-    let (r, theta) = if o.x.abs() > o.y.abs() {
-        (o.x, (PI / 4.0) * (o.y / o.x))
-    } else {
-        (o.y, PI / 2.0 - (PI / 4.0) * (o.x / o.y))
-    };
-    r * Vec2::new(theta.cos(), theta.sin())
+    let (sin, cos) = sin_cos_quarter(FRAC_PI_4 * (other / r));
+    // Wedges about ±y have angle π/2 − φ, so sine and cosine trade places.
+    let (dx, dy) = if swap { (sin, cos) } else { (cos, sin) };
+    r * Vec2::new(dx, dy)
+}
+
+/// sin φ and cos φ for |φ| ≤ π/4: Cephes' single-precision minimax polynomials (about 1 ulp).
+#[inline]
+fn sin_cos_quarter(phi: f32) -> (f32, f32) {
+    let z = phi * phi;
+    let sin = ((-1.951_529_6e-4 * z + 8.332_161e-3) * z - 1.666_665_5e-1) * z * phi + phi;
+    let cos = ((2.443_315_7e-5 * z - 1.388_731_6e-3) * z + 4.166_664_6e-2) * z * z - 0.5 * z + 1.0;
+    (sin, cos)
 }
 
 /// Cosine-weighted direction about +z (Malley's method).
@@ -205,6 +221,54 @@ mod tests {
     }
 
     #[test]
+    fn rng_pairs_are_jointly_uniform() {
+        // The two halves of one hash must be independent: a χ² test on a 16×16 grid.
+        let n = 1_000_000u64;
+        let mut counts = vec![0u64; 256];
+        for s in 0..n {
+            let [a, b] = Rng::new(9, s / 1000, s % 1000).get2((s % 5) as u32);
+            assert!((0.0..1.0).contains(&a) && (0.0..1.0).contains(&b));
+            counts[(a * 16.0) as usize * 16 + (b * 16.0) as usize] += 1;
+        }
+        let outcome = chi2_discrete(&counts, &[1.0 / 256.0; 256], n);
+        assert!(outcome.p_value > 1e-3, "{outcome:?}");
+    }
+
+    #[test]
+    fn quarter_sine_and_cosine_are_accurate_to_an_ulp_or_two() {
+        let mut worst = 0.0f64;
+        for i in -10_000..=10_000 {
+            let phi = FRAC_PI_4 * i as f32 / 10_000.0;
+            let (s, c) = sin_cos_quarter(phi);
+            let (rs, rc) = (phi as f64).sin_cos();
+            worst = worst.max((s as f64 - rs).abs()).max((c as f64 - rc).abs());
+        }
+        // f32 ulp at 1 is 1.2e-7: the polynomials stay within two.
+        assert!(worst < 2.4e-7, "{worst}");
+    }
+
+    #[test]
+    fn concentric_disk_matches_the_f64_map() {
+        let mut worst = 0.0f64;
+        for i in 0..=200 {
+            for j in 0..=200 {
+                let u = [i as f32 / 200.0, j as f32 / 200.0];
+                let d = square_to_disk_concentric(u);
+                let (x, y) = (2.0 * u[0] as f64 - 1.0, 2.0 * u[1] as f64 - 1.0);
+                let (r, theta) = if x == 0.0 && y == 0.0 {
+                    (0.0, 0.0)
+                } else if x.abs() > y.abs() {
+                    (x, std::f64::consts::FRAC_PI_4 * (y / x))
+                } else {
+                    (y, std::f64::consts::FRAC_PI_2 - std::f64::consts::FRAC_PI_4 * (x / y))
+                };
+                worst = worst.max((d.x as f64 - r * theta.cos()).abs()).max((d.y as f64 - r * theta.sin()).abs());
+            }
+        }
+        assert!(worst < 4e-7, "{worst}");
+    }
+
+    #[test]
     fn cosine_hemisphere_matches_its_pdf() {
         let report = SphericalChi2::default().run(
             |u| Some(square_to_cosine_hemisphere(u)),
@@ -254,8 +318,8 @@ mod tests {
 
     #[test]
     fn delta_samples_are_never_weighted() {
-        assert_eq!(balance_weight(Pdf::Discrete(0.3), 5.0), 1.0);
-        assert_eq!(balance_weight(Pdf::SolidAngle(1.0), 3.0), 0.25);
-        assert_eq!(balance_weight(Pdf::SolidAngle(f32::INFINITY), f32::INFINITY), 0.0);
+        assert_eq!(balance_weight(Pdf::Discrete(0.3), || unreachable!("a delta sample needs no other density")), 1.0);
+        assert_eq!(balance_weight(Pdf::SolidAngle(1.0), || 3.0), 0.25);
+        assert_eq!(balance_weight(Pdf::SolidAngle(f32::INFINITY), || f32::INFINITY), 0.0);
     }
 }

@@ -99,8 +99,8 @@ fn sample_reports_the_density_pdf_functions_give() {
         let Some(s) = lc.sample(rng.next_f32(), rng.next_2d(), x) else { continue };
         let expected = match lc.lights()[s.light as usize] {
             Light::Triangle { tri, .. } => {
-                let (p, _) = s.target.unwrap();
-                lc.pdf_triangle(tri, x, p.p, s.wi)
+                // The shadow ray's end is the sampled point, off the surface by its error bound.
+                lc.pdf_triangle(tri, x, s.target.unwrap(), s.wi)
             }
             Light::Environment { .. } => lc.pdf_environment(),
             Light::Point { .. } | Light::Spot { .. } | Light::Directional { .. } => {

@@ -149,16 +149,17 @@ impl<'a> Wavefront<'a> {
     fn scatter(&mut self, depth: u32, continue_paths: bool) {
         let (scene, strategy) = (self.scene, self.settings.strategy);
         let base = CAMERA_DIMS + (depth - 1) * DIMS_PER_VERTEX;
-        self.next_live.clear();
-        self.next_rays.clear();
-        self.shadow_rays.clear();
-        self.shadow_paths.clear();
-        self.shadow_values.clear();
-        for k in 0..self.live.len() {
-            let (path, ray, hit) = (self.live[k], self.rays[k], self.hits[k]);
-            let state = &mut self.paths[path as usize];
-            let it = scene.interaction(&hit);
-            let wo_world = -ray.dir.normalize();
+        let Wavefront { paths, live, rays, hits, next_live, next_rays, shadow_rays, shadow_paths, shadow_values, .. } = self;
+        next_live.clear();
+        next_rays.clear();
+        shadow_rays.clear();
+        shadow_paths.clear();
+        shadow_values.clear();
+        for ((&path, ray), hit) in live.iter().zip(rays.iter()).zip(hits.iter()) {
+            let state = &mut paths[path as usize];
+            let it = scene.interaction(hit);
+            // Camera and BSDF-sampled directions are unit already.
+            let wo_world = -ray.dir;
             let ng = it.ng;
             // A consistent frame: where wo lies between the geometric and the shading tangent
             // planes, shade with the geometric normal (no black rims, no light leaks).
@@ -166,6 +167,7 @@ impl<'a> Wavefront<'a> {
             let frame = Frame::from_normal(ns);
             let wo = frame.to_local(wo_world);
             let bsdf = scene.materials[it.material as usize].bsdf(it.uv);
+            let origins = it.p.origins(ng);
             let rng = state.rng;
 
             if bsdf.lobes().has_smooth() {
@@ -173,22 +175,19 @@ impl<'a> Wavefront<'a> {
                 if let Some(ls) = sample {
                     let wi = frame.to_local(ls.wi);
                     // Shading and geometry must agree on wi's side, or light would leak.
-                    let consistent = wi.z * ls.wi.dot(ng) > 0.0;
-                    let f = bsdf.eval(wo, wi);
-                    let weight = light_weight(strategy, ls.pdf, bsdf.pdf(wo, wi));
-                    let value = state.throughput * f * ls.radiance * (weight / ls.pdf.value());
-                    if consistent && value != Vec3::ZERO {
-                        let org = it.p.offset_towards(ng, ls.wi);
-                        let shadow = match ls.target {
-                            Some((point, n_light)) => {
-                                let end = point.offset_towards(n_light, org - point.p);
-                                Ray { org, tmin: 0.0, dir: end - org, tmax: SHADOW_END }
-                            }
-                            None => Ray { org, tmin: 0.0, dir: ls.wi, tmax: f32::INFINITY },
-                        };
-                        self.shadow_rays.push(shadow);
-                        self.shadow_paths.push(path);
-                        self.shadow_values.push(value);
+                    if wi.z * ls.wi.dot(ng) > 0.0 {
+                        let f = bsdf.eval(wo, wi);
+                        let weight = light_weight(strategy, ls.pdf, || bsdf.pdf(wo, wi));
+                        let value = state.throughput * f * ls.radiance * (weight / ls.pdf.value());
+                        if value != Vec3::ZERO {
+                            let org = origins.towards(ls.wi);
+                            shadow_rays.push(match ls.target {
+                                Some(end) => Ray { org, tmin: 0.0, dir: end - org, tmax: SHADOW_END },
+                                None => Ray { org, tmin: 0.0, dir: ls.wi, tmax: f32::INFINITY },
+                            });
+                            shadow_paths.push(path);
+                            shadow_values.push(value);
+                        }
                     }
                 }
             }
@@ -203,11 +202,11 @@ impl<'a> Wavefront<'a> {
             if !(bs.wi.z * wi.dot(ng) > 0.0) {
                 continue;
             }
-            state.throughput *= bs.value / bs.pdf.value();
+            state.throughput *= bs.value * (1.0 / bs.pdf.value());
             state.bsdf_pdf = bs.pdf;
             state.origin = it.p.p;
-            self.next_rays.push(Ray { org: it.p.offset_towards(ng, wi), tmin: 0.0, dir: wi, tmax: f32::INFINITY });
-            self.next_live.push(path);
+            next_rays.push(Ray { org: origins.towards(wi), tmin: 0.0, dir: wi, tmax: f32::INFINITY });
+            next_live.push(path);
         }
     }
 
@@ -235,14 +234,14 @@ impl<'a> Wavefront<'a> {
             if !hit.is_hit() {
                 let le = lights.environment_radiance();
                 if le != Vec3::ZERO {
-                    let weight = bsdf_weight(settings.strategy, state.bsdf_pdf, lights.pdf_environment());
+                    let weight = bsdf_weight(settings.strategy, state.bsdf_pdf, || lights.pdf_environment());
                     state.radiance += state.throughput * le * weight;
                 }
                 continue;
             }
             let le = lights.emitted(hit.prim, ray.dir);
             if le != Vec3::ZERO {
-                let p_light = lights.pdf_triangle(hit.prim, state.origin, ray.org + hit.t * ray.dir, ray.dir);
+                let p_light = || lights.pdf_triangle(hit.prim, state.origin, ray.org + hit.t * ray.dir, ray.dir);
                 let weight = bsdf_weight(settings.strategy, state.bsdf_pdf, p_light);
                 state.radiance += state.throughput * le * weight;
             }
@@ -267,22 +266,24 @@ impl<'a> Wavefront<'a> {
     }
 }
 
-/// MIS weight of a light sample under `strategy`; `bsdf_pdf` is the BSDF's density of it.
+/// MIS weight of a light sample under `strategy`; `bsdf_pdf` gives the BSDF's density of it,
+/// evaluated only where it matters (not for delta lights).
 #[inline]
-fn light_weight(strategy: Strategy, pdf: Pdf, bsdf_pdf: f32) -> f32 {
+fn light_weight(strategy: Strategy, pdf: Pdf, bsdf_pdf: impl FnOnce() -> f32) -> f32 {
     match strategy {
         Strategy::Mis => balance_weight(pdf, bsdf_pdf),
         Strategy::Light => 1.0,
-        Strategy::Bsdf => balance_weight(pdf, f32::INFINITY),
+        Strategy::Bsdf => balance_weight(pdf, || f32::INFINITY),
     }
 }
 
-/// MIS weight of emission found by a BSDF sample; `light_pdf` is light sampling's density of it.
+/// MIS weight of emission found by a BSDF sample; `light_pdf` gives light sampling's density
+/// of it, evaluated only where it matters (not after a delta lobe).
 #[inline]
-fn bsdf_weight(strategy: Strategy, pdf: Pdf, light_pdf: f32) -> f32 {
+fn bsdf_weight(strategy: Strategy, pdf: Pdf, light_pdf: impl FnOnce() -> f32) -> f32 {
     match strategy {
         Strategy::Mis => balance_weight(pdf, light_pdf),
-        Strategy::Light => balance_weight(pdf, f32::INFINITY),
+        Strategy::Light => balance_weight(pdf, || f32::INFINITY),
         Strategy::Bsdf => 1.0,
     }
 }
