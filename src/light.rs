@@ -133,7 +133,7 @@ impl LightCollection {
                 let point = ErrPoint::from_barycentric(p[0], p[1], p[2], b0, b1, b2);
                 let d = point.p - reference;
                 let dist2 = d.length_squared();
-                let wi = d / dist2.sqrt();
+                let wi = d * dist2.sqrt().recip();
                 let cos_light = -n.dot(wi);
                 // Area density 1/A to solid angle: p·q/G with G = cos θ_l / r².
                 let pdf = q * dist2 / (cos_light * area);
@@ -222,9 +222,9 @@ fn point_sample(position: Vec3, intensity: Vec3, reference: Vec3, q: f32, light:
     if !(dist2 > 0.0) {
         return None;
     }
-    let wi = d / dist2.sqrt();
+    let wi = d * dist2.sqrt().recip();
     // The light's position is exact: no offset.
-    Some(LightSample { radiance: intensity / dist2, wi, pdf: Pdf::Discrete(q), target: Some(position), light })
+    Some(LightSample { radiance: intensity * dist2.recip(), wi, pdf: Pdf::Discrete(q), target: Some(position), light })
 }
 
 #[inline]

@@ -98,19 +98,21 @@ impl<'a> Wavefront<'a> {
         self.live.clear();
         self.live.extend(0..self.paths.len() as u32);
         self.trace_rays(Coherence::Coherent);
-        self.emitted_at_camera_hits();
-        for depth in 1..=self.settings.max_depth {
+        let max_depth = self.settings.max_depth;
+        for depth in 1..=max_depth {
             if self.live.is_empty() {
                 break;
             }
             // The last vertex's BSDF ray only looks for emission; skip it where none can be hit.
-            let last = depth == self.settings.max_depth;
-            self.scatter(depth, !last || self.scene.lights.has_hittable_emitters());
+            let last = depth == max_depth;
+            self.shade(depth, !last || self.scene.lights.has_hittable_emitters());
             self.trace_shadows();
             std::mem::swap(&mut self.rays, &mut self.next_rays);
             std::mem::swap(&mut self.live, &mut self.next_live);
             self.trace_rays(Coherence::Incoherent);
-            self.emitted_at_bsdf_hits(depth);
+        }
+        if !self.live.is_empty() {
+            self.shade(max_depth + 1, false);
         }
         self.paths.iter().map(|p| p.radiance).collect()
     }
@@ -122,33 +124,17 @@ impl<'a> Wavefront<'a> {
         self.rays_traced += self.rays.len() as u64;
     }
 
-    /// Depth 0: what camera rays see directly, with weight 1.
-    fn emitted_at_camera_hits(&mut self) {
-        let lights = &self.scene.lights;
-        let mut kept = 0;
-        for k in 0..self.live.len() {
-            let (path, ray, hit) = (self.live[k], self.rays[k], self.hits[k]);
-            let state = &mut self.paths[path as usize];
-            if !hit.is_hit() {
-                state.radiance += lights.environment_radiance();
-                continue;
-            }
-            state.radiance += lights.emitted(hit.prim, ray.dir);
-            self.live[kept] = path;
-            self.rays[kept] = ray;
-            self.hits[kept] = hit;
-            kept += 1;
-        }
-        self.live.truncate(kept);
-        self.rays.truncate(kept);
-        self.hits.truncate(kept);
-    }
-
-    /// At every live hit: one light sample (a shadow ray) and, if `continue_paths`, one BSDF
-    /// sample (the next ray).
-    fn scatter(&mut self, depth: u32, continue_paths: bool) {
-        let (scene, strategy) = (self.scene, self.settings.strategy);
+    /// Every live ray arrives at vertex `depth`: the emission it finds (MIS-weighted against
+    /// light sampling at the vertex it left; weight 1 for camera rays, whose density is
+    /// discrete), then, for `depth <= max_depth`, Russian roulette, one light sample (a shadow
+    /// ray) and, if `continue_paths`, one BSDF sample (the next ray).
+    fn shade(&mut self, depth: u32, continue_paths: bool) {
+        let (scene, settings) = (self.scene, self.settings);
+        let (lights, strategy) = (&scene.lights, settings.strategy);
         let base = CAMERA_DIMS + (depth - 1) * DIMS_PER_VERTEX;
+        // Roulette follows the BSDF sample of vertex depth−1 (from rr_depth on; never a camera
+        // ray) and uses that vertex's dimension.
+        let roulette = (depth > settings.rr_depth.max(1)).then(|| base - DIMS_PER_VERTEX + DIM_ROULETTE);
         let Wavefront { paths, live, rays, hits, next_live, next_rays, shadow_rays, shadow_paths, shadow_values, .. } = self;
         next_live.clear();
         next_rays.clear();
@@ -157,6 +143,32 @@ impl<'a> Wavefront<'a> {
         shadow_values.clear();
         for ((&path, ray), hit) in live.iter().zip(rays.iter()).zip(hits.iter()) {
             let state = &mut paths[path as usize];
+            if !hit.is_hit() {
+                let le = lights.environment_radiance();
+                if le != Vec3::ZERO {
+                    let weight = bsdf_weight(strategy, state.bsdf_pdf, || lights.pdf_environment());
+                    state.radiance += state.throughput * le * weight;
+                }
+                continue;
+            }
+            let le = lights.emitted(hit.prim, ray.dir);
+            if le != Vec3::ZERO {
+                let p_light = || lights.pdf_triangle(hit.prim, state.origin, ray.org + hit.t * ray.dir, ray.dir);
+                let weight = bsdf_weight(strategy, state.bsdf_pdf, p_light);
+                state.radiance += state.throughput * le * weight;
+            }
+            if depth > settings.max_depth {
+                continue;
+            }
+            let rng = state.rng;
+            if let Some(dim) = roulette {
+                let survival = state.throughput.max_element().min(MAX_ROULETTE_SURVIVAL);
+                if !(rng.get(dim) < survival) {
+                    continue;
+                }
+                state.throughput /= survival;
+            }
+
             let it = scene.interaction(hit);
             // Camera and BSDF-sampled directions are unit already.
             let wo_world = -ray.dir;
@@ -168,10 +180,9 @@ impl<'a> Wavefront<'a> {
             let wo = frame.to_local(wo_world);
             let bsdf = scene.materials[it.material as usize].bsdf(it.uv);
             let origins = it.p.origins(ng);
-            let rng = state.rng;
 
             if bsdf.lobes().has_smooth() {
-                let sample = scene.lights.sample(rng.get(base + DIM_LIGHT_SELECT), rng.get2(base + DIM_LIGHT_POINT), it.p.p);
+                let sample = lights.sample(rng.get(base + DIM_LIGHT_SELECT), rng.get2(base + DIM_LIGHT_POINT), it.p.p);
                 if let Some(ls) = sample {
                     let wi = frame.to_local(ls.wi);
                     // Shading and geometry must agree on wi's side, or light would leak.
@@ -220,49 +231,6 @@ impl<'a> Wavefront<'a> {
                 self.paths[self.shadow_paths[j] as usize].radiance += self.shadow_values[j];
             }
         }
-    }
-
-    /// Emission found by the BSDF samples of vertex `depth`, MIS-weighted, then Russian
-    /// roulette; survivors stay live for the next vertex.
-    fn emitted_at_bsdf_hits(&mut self, depth: u32) {
-        let (lights, settings) = (&self.scene.lights, self.settings);
-        let roulette_dim = CAMERA_DIMS + (depth - 1) * DIMS_PER_VERTEX + DIM_ROULETTE;
-        let mut kept = 0;
-        for k in 0..self.live.len() {
-            let (path, ray, hit) = (self.live[k], self.rays[k], self.hits[k]);
-            let state = &mut self.paths[path as usize];
-            if !hit.is_hit() {
-                let le = lights.environment_radiance();
-                if le != Vec3::ZERO {
-                    let weight = bsdf_weight(settings.strategy, state.bsdf_pdf, || lights.pdf_environment());
-                    state.radiance += state.throughput * le * weight;
-                }
-                continue;
-            }
-            let le = lights.emitted(hit.prim, ray.dir);
-            if le != Vec3::ZERO {
-                let p_light = || lights.pdf_triangle(hit.prim, state.origin, ray.org + hit.t * ray.dir, ray.dir);
-                let weight = bsdf_weight(settings.strategy, state.bsdf_pdf, p_light);
-                state.radiance += state.throughput * le * weight;
-            }
-            if depth == settings.max_depth {
-                continue;
-            }
-            if depth >= settings.rr_depth {
-                let survival = state.throughput.max_element().min(MAX_ROULETTE_SURVIVAL);
-                if !(state.rng.get(roulette_dim) < survival) {
-                    continue;
-                }
-                state.throughput /= survival;
-            }
-            self.live[kept] = path;
-            self.rays[kept] = ray;
-            self.hits[kept] = hit;
-            kept += 1;
-        }
-        self.live.truncate(kept);
-        self.rays.truncate(kept);
-        self.hits.truncate(kept);
     }
 }
 

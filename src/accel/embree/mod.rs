@@ -180,12 +180,14 @@ impl EmbreeBackend {
         assert_eq!(rays.len(), hits.len(), "one hit slot per ray");
         let mut context = QueryContext::default();
         let mut packet = RayHitPacket { ray: RayLanes::<N>::EMPTY, hit: HitLanes::EMPTY };
+        let full = ValidMask::first(N);
         for (rays, hits) in rays.chunks(N).zip(hits.chunks_mut(N)) {
             for (lane, ray) in rays.iter().enumerate() {
                 packet.ray.set(lane, ray, self.robust);
                 packet.hit.geom_id[lane] = INVALID_ID;
             }
-            self.intersect_packet(&mut context, &ValidMask::first(rays.len()), &mut packet, coherence);
+            let valid = if rays.len() == N { &full } else { &ValidMask::first(rays.len()) };
+            self.intersect_packet(&mut context, valid, &mut packet, coherence);
             for (lane, hit) in hits.iter_mut().enumerate() {
                 // One geometry, so geomID only tells hit from miss and primID is the triangle.
                 *hit = if packet.hit.geom_id[lane] == INVALID_ID {
@@ -207,11 +209,13 @@ impl EmbreeBackend {
         assert_eq!(rays.len(), occluded.len(), "one result slot per ray");
         let mut context = QueryContext::default();
         let mut packet = RayPacket(RayLanes::<N>::EMPTY);
+        let full = ValidMask::first(N);
         for (rays, occluded) in rays.chunks(N).zip(occluded.chunks_mut(N)) {
             for (lane, ray) in rays.iter().enumerate() {
                 packet.0.set(lane, ray, self.robust);
             }
-            self.occluded_packet(&mut context, &ValidMask::first(rays.len()), &mut packet);
+            let valid = if rays.len() == N { &full } else { &ValidMask::first(rays.len()) };
+            self.occluded_packet(&mut context, valid, &mut packet);
             for ((out, ray), end) in occluded.iter_mut().zip(rays).zip(packet.0.tfar) {
                 // Embree writes -inf into tfar on occlusion and leaves it alone otherwise, so any
                 // change means occluded (comparing bits keeps NaN and -inf inputs unoccluded).
