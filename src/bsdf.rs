@@ -53,7 +53,7 @@
 //! the same image with or without the scaling, but radiance measured inside the medium differs.
 
 use crate::sampling::{square_to_cosine_hemisphere, Pdf};
-use glam::Vec3;
+use glam::Vec3A;
 use std::f32::consts::{FRAC_1_PI, PI};
 
 /// Which kinds of lobe a BSDF has.
@@ -90,8 +90,8 @@ const SPECULAR_TRANSMISSION: Lobes = Lobes::SPECULAR.union(Lobes::TRANSMISSION);
 pub struct BsdfSample {
     /// f·|cos θᵢ| for smooth lobes; the reflectance or (scaled) transmittance factor for a
     /// specular lobe.
-    pub value: Vec3,
-    pub wi: Vec3,
+    pub value: Vec3A,
+    pub wi: Vec3A,
     /// `SolidAngle` for smooth lobes, `Discrete` for specular ones.
     pub pdf: Pdf,
     /// The lobe that produced `wi`.
@@ -103,20 +103,20 @@ pub struct BsdfSample {
 /// the lobe-selection probabilities consistent and pick the simplest variant.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Bsdf {
-    Lambertian { albedo: Vec3 },
+    Lambertian { albedo: Vec3A },
     /// `ks` is non-zero. When `kd` is zero, `p_glossy` is 1 and there is no diffuse lobe.
-    Phong { kd: Vec3, ks: Vec3, exponent: f32, p_glossy: f32 },
-    Mirror { reflectance: Vec3 },
+    Phong { kd: Vec3A, ks: Vec3A, exponent: f32, p_glossy: f32 },
+    Mirror { reflectance: Vec3A },
     /// Both `kd` and `ks` are non-zero.
-    DiffuseMirror { kd: Vec3, ks: Vec3, p_specular: f32 },
+    DiffuseMirror { kd: Vec3A, ks: Vec3A, p_specular: f32 },
     /// `eta` = interior IOR / exterior IOR, with the front side (+z) outside.
     Dielectric { eta: f32 },
 }
 
 /// Clamps to non-negative values and, where kd + ks exceeds 1 in some channel, divides both by
 /// the largest sum.
-fn conserve(kd: Vec3, ks: Vec3) -> (Vec3, Vec3) {
-    let (kd, ks) = (kd.max(Vec3::ZERO), ks.max(Vec3::ZERO));
+fn conserve(kd: Vec3A, ks: Vec3A) -> (Vec3A, Vec3A) {
+    let (kd, ks) = (kd.max(Vec3A::ZERO), ks.max(Vec3A::ZERO));
     let total = (kd + ks).max_element();
     if total > 1.0 {
         (kd / total, ks / total)
@@ -127,29 +127,29 @@ fn conserve(kd: Vec3, ks: Vec3) -> (Vec3, Vec3) {
 
 /// The probability of choosing the lobe with albedo `b` over the one with `a`: its share of
 /// the mean albedo.
-fn share(a: Vec3, b: Vec3) -> f32 {
+fn share(a: Vec3A, b: Vec3A) -> f32 {
     let (a, b) = (a.element_sum(), b.element_sum());
     b / (a + b)
 }
 
 /// Whether `wo` and `wi` are strictly on the same side of the surface (false for NaN).
 #[inline]
-fn same_side(wo: Vec3, wi: Vec3) -> bool {
+fn same_side(wo: Vec3A, wi: Vec3A) -> bool {
     wo.z * wi.z > 0.0
 }
 
 /// The mirror direction of `w` about the normal. It stays in `w`'s hemisphere, so it suits both
 /// sides.
 #[inline]
-fn reflect(w: Vec3) -> Vec3 {
-    Vec3::new(-w.x, -w.y, w.z)
+fn reflect(w: Vec3A) -> Vec3A {
+    Vec3A::new(-w.x, -w.y, w.z)
 }
 
 /// cosⁿα for the angle α between `wi` and the mirror direction of `wo`, zero beyond 90°.
 /// 1 − cos α is computed as |wi − r|²/2, which stays accurate near the peak, where a sharp lobe
 /// puts all its mass (a dot product there loses most of its digits).
 #[inline]
-fn phong_lobe(wo: Vec3, wi: Vec3, exponent: f32) -> f32 {
+fn phong_lobe(wo: Vec3A, wi: Vec3A, exponent: f32) -> f32 {
     let one_minus_cos = 0.5 * (wi - reflect(wo)).length_squared();
     if one_minus_cos >= 1.0 {
         0.0
@@ -160,10 +160,10 @@ fn phong_lobe(wo: Vec3, wi: Vec3, exponent: f32) -> f32 {
 
 /// A cosine-weighted direction in `wo`'s hemisphere.
 #[inline]
-fn diffuse_direction(wo: Vec3, u: [f32; 2]) -> Vec3 {
+fn diffuse_direction(wo: Vec3A, u: [f32; 2]) -> Vec3A {
     let d = square_to_cosine_hemisphere(u);
     if wo.z < 0.0 {
-        Vec3::new(d.x, d.y, -d.z)
+        Vec3A::new(d.x, d.y, -d.z)
     } else {
         d
     }
@@ -172,7 +172,7 @@ fn diffuse_direction(wo: Vec3, u: [f32; 2]) -> Vec3 {
 /// A direction about the mirror direction of `wo` with density (n+1)/(2π)·cosⁿα over the whole
 /// sphere. The caller rejects directions below the horizon.
 #[inline]
-fn phong_direction(wo: Vec3, exponent: f32, u: [f32; 2]) -> Vec3 {
+fn phong_direction(wo: Vec3A, exponent: f32, u: [f32; 2]) -> Vec3A {
     let r = reflect(wo);
     let (t, b) = r.any_orthonormal_pair();
     // cos α = u₀^(1/(n+1)). expm1 gives 1 − cos α to full precision, so a sharp lobe keeps its
@@ -202,30 +202,30 @@ fn fresnel_dielectric(cos_i: f32, eta: f32) -> (f32, f32, f32) {
 
 impl Bsdf {
     /// Diffuse reflection with albedo `albedo`.
-    pub fn lambertian(albedo: Vec3) -> Bsdf {
-        Bsdf::Lambertian { albedo: conserve(albedo, Vec3::ZERO).0 }
+    pub fn lambertian(albedo: Vec3A) -> Bsdf {
+        Bsdf::Lambertian { albedo: conserve(albedo, Vec3A::ZERO).0 }
     }
 
     /// Diffuse `kd` plus a normalized Phong lobe `ks` with exponent `exponent` (MTL `Ns`).
-    pub fn phong(kd: Vec3, ks: Vec3, exponent: f32) -> Bsdf {
+    pub fn phong(kd: Vec3A, ks: Vec3A, exponent: f32) -> Bsdf {
         let (kd, ks) = conserve(kd, ks);
-        if ks == Vec3::ZERO {
+        if ks == Vec3A::ZERO {
             return Bsdf::Lambertian { albedo: kd };
         }
         Bsdf::Phong { kd, ks, exponent: exponent.max(0.0), p_glossy: share(kd, ks) }
     }
 
     /// An ideal mirror that reflects `reflectance` at every angle.
-    pub fn mirror(reflectance: Vec3) -> Bsdf {
-        Bsdf::Mirror { reflectance: conserve(Vec3::ZERO, reflectance).1 }
+    pub fn mirror(reflectance: Vec3A) -> Bsdf {
+        Bsdf::Mirror { reflectance: conserve(Vec3A::ZERO, reflectance).1 }
     }
 
     /// Diffuse `kd` plus an ideal mirror `ks`.
-    pub fn diffuse_mirror(kd: Vec3, ks: Vec3) -> Bsdf {
+    pub fn diffuse_mirror(kd: Vec3A, ks: Vec3A) -> Bsdf {
         let (kd, ks) = conserve(kd, ks);
-        if kd == Vec3::ZERO {
+        if kd == Vec3A::ZERO {
             Bsdf::Mirror { reflectance: ks }
-        } else if ks == Vec3::ZERO {
+        } else if ks == Vec3A::ZERO {
             Bsdf::Lambertian { albedo: kd }
         } else {
             Bsdf::DiffuseMirror { kd, ks, p_specular: share(kd, ks) }
@@ -241,7 +241,7 @@ impl Bsdf {
     pub fn lobes(&self) -> Lobes {
         match *self {
             Bsdf::Lambertian { .. } => DIFFUSE_REFLECTION,
-            Bsdf::Phong { kd, .. } if kd == Vec3::ZERO => GLOSSY_REFLECTION,
+            Bsdf::Phong { kd, .. } if kd == Vec3A::ZERO => GLOSSY_REFLECTION,
             Bsdf::Phong { .. } => GLOSSY_REFLECTION.union(Lobes::DIFFUSE),
             Bsdf::Mirror { .. } => SPECULAR_REFLECTION,
             Bsdf::DiffuseMirror { .. } => SPECULAR_REFLECTION.union(Lobes::DIFFUSE),
@@ -252,9 +252,9 @@ impl Bsdf {
     /// f·|cos θᵢ| of the smooth lobes. It is zero unless `wi` is in `wo`'s hemisphere, because
     /// no smooth lobe transmits.
     #[inline]
-    pub fn eval(&self, wo: Vec3, wi: Vec3) -> Vec3 {
+    pub fn eval(&self, wo: Vec3A, wi: Vec3A) -> Vec3A {
         if !same_side(wo, wi) {
-            return Vec3::ZERO;
+            return Vec3A::ZERO;
         }
         let cos_i = wi.z.abs();
         match *self {
@@ -263,14 +263,14 @@ impl Bsdf {
                 let glossy = (exponent + 2.0) * (0.5 * FRAC_1_PI) * phong_lobe(wo, wi, exponent);
                 (kd * FRAC_1_PI + ks * glossy) * cos_i
             }
-            Bsdf::Mirror { .. } | Bsdf::Dielectric { .. } => Vec3::ZERO,
+            Bsdf::Mirror { .. } | Bsdf::Dielectric { .. } => Vec3A::ZERO,
         }
     }
 
     /// The solid-angle density with which `sample` produces `wi` through its smooth lobes. The
     /// probability of choosing them is included and delta lobes are excluded.
     #[inline]
-    pub fn pdf(&self, wo: Vec3, wi: Vec3) -> f32 {
+    pub fn pdf(&self, wo: Vec3A, wi: Vec3A) -> f32 {
         if !same_side(wo, wi) {
             return 0.0;
         }
@@ -288,7 +288,7 @@ impl Bsdf {
 
     /// Chooses a lobe with `u_lobe` and, for a smooth lobe, a direction with `u`.
     #[inline]
-    pub fn sample(&self, wo: Vec3, u_lobe: f32, u: [f32; 2]) -> Option<BsdfSample> {
+    pub fn sample(&self, wo: Vec3A, u_lobe: f32, u: [f32; 2]) -> Option<BsdfSample> {
         // A grazing wo has no hemisphere to reflect into, and its radiance has zero weight.
         if wo.z == 0.0 {
             return None;
@@ -322,26 +322,26 @@ impl Bsdf {
     /// The value and mixture density of a direction chosen by one of the smooth lobes. They come
     /// from `eval` and `pdf`, so a sample always agrees with them.
     #[inline]
-    fn smooth_sample(&self, wo: Vec3, wi: Vec3, lobes: Lobes) -> Option<BsdfSample> {
+    fn smooth_sample(&self, wo: Vec3A, wi: Vec3A, lobes: Lobes) -> Option<BsdfSample> {
         let pdf = self.pdf(wo, wi);
         (pdf > 0.0).then(|| BsdfSample { value: self.eval(wo, wi), wi, pdf: Pdf::SolidAngle(pdf), lobes })
     }
 }
 
-fn sample_dielectric(wo: Vec3, eta: f32, u_lobe: f32) -> BsdfSample {
+fn sample_dielectric(wo: Vec3A, eta: f32, u_lobe: f32) -> BsdfSample {
     // Index matched: there is no interface. Computing the refraction would bend wi by rounding.
     if eta == 1.0 {
-        return BsdfSample { value: Vec3::ONE, wi: -wo, pdf: Pdf::Discrete(1.0), lobes: SPECULAR_TRANSMISSION };
+        return BsdfSample { value: Vec3A::ONE, wi: -wo, pdf: Pdf::Discrete(1.0), lobes: SPECULAR_TRANSMISSION };
     }
     let (f, cos_t, eta_ti) = fresnel_dielectric(wo.z, eta);
     if u_lobe < f {
-        return BsdfSample { value: Vec3::splat(f), wi: reflect(wo), pdf: Pdf::Discrete(f), lobes: SPECULAR_REFLECTION };
+        return BsdfSample { value: Vec3A::splat(f), wi: reflect(wo), pdf: Pdf::Discrete(f), lobes: SPECULAR_REFLECTION };
     }
     // u_lobe ≥ F here, so 1 − F > 0. Snell keeps wi unit: its tangential part is η_ti·sin θᵢ.
     let t = 1.0 - f;
     BsdfSample {
-        value: Vec3::splat(t * eta_ti * eta_ti),
-        wi: Vec3::new(-eta_ti * wo.x, -eta_ti * wo.y, cos_t),
+        value: Vec3A::splat(t * eta_ti * eta_ti),
+        wi: Vec3A::new(-eta_ti * wo.x, -eta_ti * wo.y, cos_t),
         pdf: Pdf::Discrete(t),
         lobes: SPECULAR_TRANSMISSION,
     }

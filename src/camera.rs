@@ -1,13 +1,13 @@
 //! A pinhole camera. Right-handed look-at: image right is forward × up, row 0 is the top.
 
 use crate::accel::Ray;
-use glam::Vec3;
+use glam::Vec3A;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CameraDesc {
-    pub eye: Vec3,
-    pub look_at: Vec3,
-    pub up: Vec3,
+    pub eye: Vec3A,
+    pub look_at: Vec3A,
+    pub up: Vec3A,
     /// Vertical field of view in degrees.
     pub fov: f32,
 }
@@ -16,11 +16,11 @@ pub struct CameraDesc {
 pub struct Camera {
     pub width: u32,
     pub height: u32,
-    origin: Vec3,
-    forward: Vec3,
+    origin: Vec3A,
+    forward: Vec3A,
     /// Right and up, scaled to half the image plane at unit distance.
-    right: Vec3,
-    up: Vec3,
+    right: Vec3A,
+    up: Vec3A,
 }
 
 impl Camera {
@@ -64,14 +64,14 @@ pub fn pixels_in_blocks(xs: std::ops::Range<u32>, ys: std::ops::Range<u32>) -> V
 }
 
 /// Frames a bounding box: look at its centre along −z from far enough to see all of it.
-pub fn frame_bounds(min: Vec3, max: Vec3, fov: f32, aspect: f32) -> CameraDesc {
+pub fn frame_bounds(min: Vec3A, max: Vec3A, fov: f32, aspect: f32) -> CameraDesc {
     let center = 0.5 * (min + max);
     let radius = (0.5 * (max - min).length()).max(1e-6);
     // The narrower of the vertical and horizontal half-angles bounds a cone the sphere must fit.
     let vertical = fov.to_radians() * 0.5;
     let half = vertical.min((vertical.tan() * aspect).atan());
     let distance = radius / half.sin();
-    CameraDesc { eye: center + Vec3::Z * distance, look_at: center, up: Vec3::Y, fov }
+    CameraDesc { eye: center + Vec3A::Z * distance, look_at: center, up: Vec3A::Y, fov }
 }
 
 #[cfg(test)]
@@ -80,9 +80,9 @@ mod tests {
 
     fn embree_cornell() -> Camera {
         let desc = CameraDesc {
-            eye: Vec3::new(278.0, 273.0, -800.0),
-            look_at: Vec3::new(278.0, 273.0, 0.0),
-            up: Vec3::Y,
+            eye: Vec3A::new(278.0, 273.0, -800.0),
+            look_at: Vec3A::new(278.0, 273.0, 0.0),
+            up: Vec3A::Y,
             fov: 37.0,
         };
         Camera::new(&desc, 512, 256).unwrap()
@@ -92,7 +92,7 @@ mod tests {
     fn image_right_is_forward_cross_up_and_row_zero_is_top() {
         let cam = embree_cornell();
         let centre = cam.ray(256, 128, [0.0, 0.0]);
-        assert!((centre.dir - Vec3::Z).length() < 1e-6);
+        assert!((centre.dir - Vec3A::Z).length() < 1e-6);
         let right = cam.ray(511, 128, [0.999, 0.0]);
         assert!(right.dir.x < -0.3, "image right is world −x here: {:?}", right.dir);
         let top = cam.ray(256, 0, [0.0, 0.0]);
@@ -116,20 +116,20 @@ mod tests {
 
     #[test]
     fn degenerate_cameras_are_rejected() {
-        let mut desc = CameraDesc { eye: Vec3::ZERO, look_at: Vec3::Z, up: Vec3::Z, fov: 40.0 };
+        let mut desc = CameraDesc { eye: Vec3A::ZERO, look_at: Vec3A::Z, up: Vec3A::Z, fov: 40.0 };
         assert!(Camera::new(&desc, 8, 8).is_none());
-        desc.up = Vec3::Y;
+        desc.up = Vec3A::Y;
         desc.fov = 180.0;
         assert!(Camera::new(&desc, 8, 8).is_none());
     }
 
     #[test]
     fn framing_sees_the_whole_box() {
-        let (min, max) = (Vec3::new(-3.0, 0.0, 2.0), Vec3::new(5.0, 1.0, 4.0));
+        let (min, max) = (Vec3A::new(-3.0, 0.0, 2.0), Vec3A::new(5.0, 1.0, 4.0));
         let desc = frame_bounds(min, max, 40.0, 2.0);
         assert!(Camera::new(&desc, 200, 100).is_some());
         for corner in 0..8 {
-            let c = Vec3::new(
+            let c = Vec3A::new(
                 if corner & 1 == 0 { min.x } else { max.x },
                 if corner & 2 == 0 { min.y } else { max.y },
                 if corner & 4 == 0 { min.z } else { max.z },

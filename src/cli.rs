@@ -9,7 +9,7 @@ use crate::integrator::{self, RenderSettings, RenderStats, Strategy};
 use crate::light::LightSelect;
 use crate::scene::{self, DirLight, ExtraLights, PointLight, Scene, SceneDesc, SpotLight};
 use clap::Parser;
-use glam::Vec3;
+use glam::Vec3A;
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -75,13 +75,13 @@ pub struct Options {
     pub height: Option<u32>,
     /// Camera position x,y,z [default: frames the scene].
     #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
-    pub eye: Option<Vec3>,
+    pub eye: Option<Vec3A>,
     /// Point the camera looks at, x,y,z [default: the scene's centre].
     #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
-    pub look_at: Option<Vec3>,
+    pub look_at: Option<Vec3A>,
     /// Camera up direction x,y,z [default: 0,1,0].
     #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
-    pub up: Option<Vec3>,
+    pub up: Option<Vec3A>,
     /// Vertical field of view in degrees [default: 40].
     #[arg(long, value_parser = parse_fov)]
     pub fov: Option<f32>,
@@ -98,7 +98,7 @@ pub struct Options {
     pub dir_light: Vec<DirLight>,
     /// Constant environment radiance r,g,b [default: none, or white if the scene has no light].
     #[arg(long, value_parser = parse_vec3)]
-    pub environment: Option<Vec3>,
+    pub environment: Option<Vec3A>,
     /// Random seed; the image is a pure function of scene, settings and seed [default: 0].
     #[arg(long)]
     pub seed: Option<u64>,
@@ -137,8 +137,8 @@ fn parse_numbers<const N: usize>(s: &str) -> Result<[f32; N], String> {
     if array.iter().all(|v| v.is_finite()) { Ok(array) } else { Err("numbers must be finite".into()) }
 }
 
-fn parse_vec3(s: &str) -> Result<Vec3, String> {
-    parse_numbers::<3>(s).map(Vec3::from)
+fn parse_vec3(s: &str) -> Result<Vec3A, String> {
+    parse_numbers::<3>(s).map(Vec3A::from)
 }
 
 fn parse_finite(s: &str) -> Result<f32, String> {
@@ -211,7 +211,7 @@ pub fn prepare(options: &Options, desc: &SceneDesc) -> Result<Job, Error> {
         point_lights: [&file.point_light[..], &options.point_light[..]].concat(),
         spot_lights: [&file.spot_light[..], &options.spot_light[..]].concat(),
         dir_lights: [&file.dir_light[..], &options.dir_light[..]].concat(),
-        environment: options.environment.or(file.environment.map(Vec3::from)),
+        environment: options.environment.or(file.environment.map(Vec3A::from)),
     };
     let scene = Scene::compile(desc, &extra, light_select);
     let obj = desc.obj_path.display();
@@ -229,9 +229,9 @@ pub fn prepare(options: &Options, desc: &SceneDesc) -> Result<Job, Error> {
     let fov = options.fov.or(cam.fov).unwrap_or(40.0);
     let framed = frame_bounds(scene.bounds.0, scene.bounds.1, fov, width as f32 / height as f32);
     let desc_camera = CameraDesc {
-        eye: options.eye.or(cam.eye.map(Vec3::from)).unwrap_or(framed.eye),
-        look_at: options.look_at.or(cam.look_at.map(Vec3::from)).unwrap_or(framed.look_at),
-        up: options.up.or(cam.up.map(Vec3::from)).unwrap_or(Vec3::Y),
+        eye: options.eye.or(cam.eye.map(Vec3A::from)).unwrap_or(framed.eye),
+        look_at: options.look_at.or(cam.look_at.map(Vec3A::from)).unwrap_or(framed.look_at),
+        up: options.up.or(cam.up.map(Vec3A::from)).unwrap_or(Vec3A::Y),
         fov,
     };
     let camera = Camera::new(&desc_camera, width, height)

@@ -2,7 +2,7 @@
 
 use crate::error::Error;
 use crate::material::linear_to_srgb;
-use glam::Vec3;
+use glam::Vec3A;
 use std::path::{Path, PathBuf};
 
 /// A rendered image: per-pixel mean radiance and the estimated variance of that mean.
@@ -10,9 +10,9 @@ use std::path::{Path, PathBuf};
 pub struct Film {
     pub width: u32,
     pub height: u32,
-    pub mean: Vec<Vec3>,
+    pub mean: Vec<Vec3A>,
     /// Sample variance / sample count, per channel: the squared standard error of `mean`.
-    pub variance_of_mean: Vec<Vec3>,
+    pub variance_of_mean: Vec<Vec3A>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -83,12 +83,12 @@ fn write_png(film: &Film, path: &Path, exposure: f32) -> Result<(), String> {
 }
 
 /// Reads an EXR's RGB channels as written by `write` (for tests and comparisons).
-pub fn read_exr(path: &Path) -> Result<(u32, u32, Vec<Vec3>), crate::error::Error> {
+pub fn read_exr(path: &Path) -> Result<(u32, u32, Vec<Vec3A>), crate::error::Error> {
     use exr::prelude::*;
     let image = read_first_rgba_layer_from_file(
         path,
-        |resolution, _| (resolution.width(), vec![Vec3::ZERO; resolution.width() * resolution.height()]),
-        |(w, pixels), pos, (r, g, b, _a): (f32, f32, f32, f32)| pixels[pos.y() * *w + pos.x()] = Vec3::new(r, g, b),
+        |resolution, _| (resolution.width(), vec![Vec3A::ZERO; resolution.width() * resolution.height()]),
+        |(w, pixels), pos, (r, g, b, _a): (f32, f32, f32, f32)| pixels[pos.y() * *w + pos.x()] = Vec3A::new(r, g, b),
     )
     .map_err(|e| crate::error::Error::at(path, format!("cannot read EXR: {e}")))?;
     let size = image.layer_data.size;
@@ -100,8 +100,8 @@ mod tests {
     use super::*;
 
     fn film() -> Film {
-        let mean = vec![Vec3::new(0.25, 1.5, 0.0), Vec3::new(0.0, 0.5, 2.0), Vec3::ONE, Vec3::ZERO];
-        Film { width: 2, height: 2, variance_of_mean: vec![Vec3::ZERO; 4], mean }
+        let mean = vec![Vec3A::new(0.25, 1.5, 0.0), Vec3A::new(0.0, 0.5, 2.0), Vec3A::ONE, Vec3A::ZERO];
+        Film { width: 2, height: 2, variance_of_mean: vec![Vec3A::ZERO; 4], mean }
     }
 
     #[test]

@@ -1,6 +1,6 @@
 //! Floating-point-robust geometry: error bounds, ray-origin offsets and shading frames.
 
-use glam::Vec3;
+use glam::Vec3A;
 
 /// pbrt's γ(n) = nε/(1-nε) with ε = 2⁻²⁴, a bound on the relative error of n roundings.
 #[inline]
@@ -12,14 +12,14 @@ pub fn gamma(n: i32) -> f32 {
 /// A point with a conservative per-axis bound on its floating-point error.
 #[derive(Clone, Copy, Debug)]
 pub struct ErrPoint {
-    pub p: Vec3,
-    pub err: Vec3,
+    pub p: Vec3A,
+    pub err: Vec3A,
 }
 
 impl ErrPoint {
     /// The point `b0·p0 + b1·p1 + b2·p2` and its error bound (pbrt-v4, eq. 6.31).
     #[inline]
-    pub fn from_barycentric(p0: Vec3, p1: Vec3, p2: Vec3, b0: f32, b1: f32, b2: f32) -> ErrPoint {
+    pub fn from_barycentric(p0: Vec3A, p1: Vec3A, p2: Vec3A, b0: f32, b1: f32, b2: f32) -> ErrPoint {
         let p = b0 * p0 + b1 * p1 + b2 * p2;
         let err = gamma(7) * ((b0 * p0).abs() + (b1 * p1).abs() + (b2 * p2).abs());
         ErrPoint { p, err }
@@ -30,18 +30,18 @@ impl ErrPoint {
     /// leaves (pbrt-v4 `OffsetRayOrigin`). Scale-invariant: no fixed epsilon. A vertex computes
     /// both once, for its light and its BSDF ray.
     #[inline]
-    pub fn origins(&self, n: Vec3) -> Origins {
+    pub fn origins(&self, n: Vec3A) -> Origins {
         let offset = n.abs().dot(self.err) * n;
         let (front, back) = (self.p + offset, self.p - offset);
         // One more step of at least an ulp away from the surface per axis (branch-free: a step
         // of |x|·ε moves x by one or two ulps; a zero offset component moves nothing).
-        let step = Vec3::select(offset.cmpeq(Vec3::ZERO), Vec3::ZERO, Vec3::ONE.copysign(offset)) * f32::EPSILON;
+        let step = Vec3A::select(offset.cmpeq(Vec3A::ZERO), Vec3A::ZERO, Vec3A::ONE.copysign(offset)) * f32::EPSILON;
         Origins { front: front + step * front.abs(), back: back - step * back.abs(), n }
     }
 
     /// The origin for a ray towards `w` (see `origins`).
     #[inline]
-    pub fn offset_towards(&self, n: Vec3, w: Vec3) -> Vec3 {
+    pub fn offset_towards(&self, n: Vec3A, w: Vec3A) -> Vec3A {
         self.origins(n).towards(w)
     }
 }
@@ -49,15 +49,15 @@ impl ErrPoint {
 /// Ray origins on both sides of a surface point; see `ErrPoint::origins`.
 #[derive(Clone, Copy, Debug)]
 pub struct Origins {
-    front: Vec3,
-    back: Vec3,
-    n: Vec3,
+    front: Vec3A,
+    back: Vec3A,
+    n: Vec3A,
 }
 
 impl Origins {
     /// The origin on `w`'s side of the surface (the front side for a tangent `w`).
     #[inline]
-    pub fn towards(&self, w: Vec3) -> Vec3 {
+    pub fn towards(&self, w: Vec3A) -> Vec3A {
         if w.dot(self.n) < 0.0 { self.back } else { self.front }
     }
 }
@@ -65,30 +65,30 @@ impl Origins {
 /// An orthonormal frame with `n` as its z axis.
 #[derive(Clone, Copy, Debug)]
 pub struct Frame {
-    pub s: Vec3,
-    pub t: Vec3,
-    pub n: Vec3,
+    pub s: Vec3A,
+    pub t: Vec3A,
+    pub n: Vec3A,
 }
 
 impl Frame {
     /// Duff et al. 2017, "Building an orthonormal basis, revisited": branchless and continuous.
     #[inline]
-    pub fn from_normal(n: Vec3) -> Frame {
+    pub fn from_normal(n: Vec3A) -> Frame {
         let sign = 1.0f32.copysign(n.z);
         let a = -1.0 / (sign + n.z);
         let b = n.x * n.y * a;
-        let s = Vec3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x);
-        let t = Vec3::new(b, sign + n.y * n.y * a, -n.y);
+        let s = Vec3A::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x);
+        let t = Vec3A::new(b, sign + n.y * n.y * a, -n.y);
         Frame { s, t, n }
     }
 
     #[inline]
-    pub fn to_local(&self, v: Vec3) -> Vec3 {
-        Vec3::new(v.dot(self.s), v.dot(self.t), v.dot(self.n))
+    pub fn to_local(&self, v: Vec3A) -> Vec3A {
+        Vec3A::new(v.dot(self.s), v.dot(self.t), v.dot(self.n))
     }
 
     #[inline]
-    pub fn to_world(&self, v: Vec3) -> Vec3 {
+    pub fn to_world(&self, v: Vec3A) -> Vec3A {
         self.s * v.x + self.t * v.y + self.n * v.z
     }
 }
@@ -99,12 +99,12 @@ mod tests {
 
     #[test]
     fn frame_is_orthonormal_for_all_axes() {
-        for n in [Vec3::Z, -Vec3::Z, Vec3::X, -Vec3::Y, Vec3::new(0.3, -0.4, 0.866).normalize()] {
+        for n in [Vec3A::Z, -Vec3A::Z, Vec3A::X, -Vec3A::Y, Vec3A::new(0.3, -0.4, 0.866).normalize()] {
             let f = Frame::from_normal(n);
             assert!((f.s.length() - 1.0).abs() < 1e-6 && (f.t.length() - 1.0).abs() < 1e-6);
             assert!(f.s.dot(f.t).abs() < 1e-6 && f.s.dot(n).abs() < 1e-6 && f.t.dot(n).abs() < 1e-6);
             assert!((f.s.cross(f.t) - n).length() < 1e-5, "right-handed");
-            let v = Vec3::new(0.2, -0.5, 0.7);
+            let v = Vec3A::new(0.2, -0.5, 0.7);
             assert!((f.to_world(f.to_local(v)) - v).length() < 1e-6);
         }
     }
@@ -112,12 +112,12 @@ mod tests {
     #[test]
     fn offset_origin_leaves_the_error_box_on_the_right_side() {
         // A point far from the origin, where a fixed epsilon would be lost in rounding.
-        let p0 = Vec3::new(1e5, 1e5, 3.0);
-        let p1 = Vec3::new(1e5 + 1.0, 1e5, 3.0);
-        let p2 = Vec3::new(1e5, 1e5 + 1.0, 3.0);
+        let p0 = Vec3A::new(1e5, 1e5, 3.0);
+        let p1 = Vec3A::new(1e5 + 1.0, 1e5, 3.0);
+        let p2 = Vec3A::new(1e5, 1e5 + 1.0, 3.0);
         let ep = ErrPoint::from_barycentric(p0, p1, p2, 0.2, 0.3, 0.5);
-        let up = ep.offset_towards(Vec3::Z, Vec3::new(0.1, 0.0, 1.0));
-        let down = ep.offset_towards(Vec3::Z, Vec3::new(0.1, 0.0, -1.0));
+        let up = ep.offset_towards(Vec3A::Z, Vec3A::new(0.1, 0.0, 1.0));
+        let down = ep.offset_towards(Vec3A::Z, Vec3A::new(0.1, 0.0, -1.0));
         assert!(up.z > 3.0 + ep.err.z && down.z < 3.0 - ep.err.z);
     }
 }

@@ -5,7 +5,7 @@
 
 use crate::geometry::ErrPoint;
 use crate::sampling::{square_to_triangle, square_to_uniform_sphere, Distribution1D, Pdf, UNIFORM_SPHERE_PDF};
-use glam::Vec3;
+use glam::Vec3A;
 use std::f32::consts::PI;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum, serde::Deserialize)]
@@ -20,30 +20,30 @@ pub enum LightSelect {
 #[derive(Clone, Debug)]
 pub enum Light {
     /// One emissive triangle, emitting `radiance` from its front (counter-clockwise) side.
-    Triangle { tri: u32, p: [Vec3; 3], n: Vec3, area: f32, radiance: Vec3 },
+    Triangle { tri: u32, p: [Vec3A; 3], n: Vec3A, area: f32, radiance: Vec3A },
     /// A delta light: `intensity` in W/sr.
-    Point { position: Vec3, intensity: Vec3 },
+    Point { position: Vec3A, intensity: Vec3A },
     /// A point light restricted to a cone about `axis` (unit): full `intensity` inside
     /// `cos_falloff_start`, none outside `cos_cutoff`, smoothstep in cos θ between (pbrt-v4).
-    Spot { position: Vec3, axis: Vec3, intensity: Vec3, cos_falloff_start: f32, cos_cutoff: f32 },
+    Spot { position: Vec3A, axis: Vec3A, intensity: Vec3A, cos_falloff_start: f32, cos_cutoff: f32 },
     /// Parallel light travelling along unit `direction`, with `irradiance` (W/m²) on a
     /// surface facing it.
-    Directional { direction: Vec3, irradiance: Vec3 },
+    Directional { direction: Vec3A, irradiance: Vec3A },
     /// Constant radiance from every direction at infinity.
-    Environment { radiance: Vec3 },
+    Environment { radiance: Vec3A },
 }
 
 #[derive(Clone, Copy, Debug)]
 pub struct LightSample {
     /// Radiance for area and environment lights; intensity/r² for point and spot lights;
     /// irradiance for a directional light.
-    pub radiance: Vec3,
+    pub radiance: Vec3A,
     /// Unit direction from the reference point to the light.
-    pub wi: Vec3,
+    pub wi: Vec3A,
     pub pdf: Pdf,
     /// Where the shadow ray ends: the light's point, moved off an area light's surface by its
     /// error bound towards the reference point; `None` is at infinity.
-    pub target: Option<Vec3>,
+    pub target: Option<Vec3A>,
     /// Index of the chosen light in `LightCollection::lights`.
     pub light: u32,
 }
@@ -118,7 +118,7 @@ impl LightCollection {
     /// Light-collection sampling from `reference`: `None` is a failed sample, which the caller
     /// averages in as zero (no light, the back of an area light, a degenerate density).
     #[inline]
-    pub fn sample(&self, u_select: f32, u: [f32; 2], reference: Vec3) -> Option<LightSample> {
+    pub fn sample(&self, u_select: f32, u: [f32; 2], reference: Vec3A) -> Option<LightSample> {
         if self.lights.is_empty() {
             return None;
         }
@@ -163,17 +163,17 @@ impl LightCollection {
 
     /// Emitted radiance of triangle `tri` seen along `-wi`, zero from behind or if it is no light.
     #[inline]
-    pub fn emitted(&self, tri: u32, wi: Vec3) -> Vec3 {
+    pub fn emitted(&self, tri: u32, wi: Vec3A) -> Vec3A {
         match self.triangle_light_index(tri).map(|i| &self.lights[i]) {
             Some(Light::Triangle { n, radiance, .. }) if n.dot(wi) < 0.0 => *radiance,
-            _ => Vec3::ZERO,
+            _ => Vec3A::ZERO,
         }
     }
 
     /// The seed's `luminairePDF`: the solid-angle density with which `sample` from
     /// `reference` produces the point `hit` on triangle `tri`, reached along unit `wi`.
     #[inline]
-    pub fn pdf_triangle(&self, tri: u32, reference: Vec3, hit: Vec3, wi: Vec3) -> f32 {
+    pub fn pdf_triangle(&self, tri: u32, reference: Vec3A, hit: Vec3A, wi: Vec3A) -> f32 {
         let Some(index) = self.triangle_light_index(tri) else { return 0.0 };
         let Light::Triangle { n, area, .. } = self.lights[index] else { return 0.0 };
         let cos_light = -n.dot(wi);
@@ -192,10 +192,10 @@ impl LightCollection {
 
     /// Radiance arriving from the environment along `wi` (zero without one).
     #[inline]
-    pub fn environment_radiance(&self) -> Vec3 {
+    pub fn environment_radiance(&self) -> Vec3A {
         match self.environment.map(|i| &self.lights[i as usize]) {
             Some(Light::Environment { radiance }) => *radiance,
-            _ => Vec3::ZERO,
+            _ => Vec3A::ZERO,
         }
     }
 
@@ -216,7 +216,7 @@ impl LightCollection {
 
 /// Intensity/r² towards `reference`, with the light's discrete selection probability.
 #[inline]
-fn point_sample(position: Vec3, intensity: Vec3, reference: Vec3, q: f32, light: u32) -> Option<LightSample> {
+fn point_sample(position: Vec3A, intensity: Vec3A, reference: Vec3A, q: f32, light: u32) -> Option<LightSample> {
     let d = position - reference;
     let dist2 = d.length_squared();
     if !(dist2 > 0.0) {
@@ -236,7 +236,7 @@ fn smoothstep(edge0: f32, edge1: f32, x: f32) -> f32 {
     t * t * (3.0 - 2.0 * t)
 }
 
-fn mean(v: Vec3) -> f32 {
+fn mean(v: Vec3A) -> f32 {
     (v.x + v.y + v.z) / 3.0
 }
 

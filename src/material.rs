@@ -29,7 +29,7 @@
 use crate::bsdf::Bsdf;
 use crate::error::Error;
 use crate::scene::MaterialDesc;
-use glam::{Vec2, Vec3};
+use glam::{Vec2, Vec3A};
 use std::path::Path;
 use std::sync::Arc;
 
@@ -44,13 +44,13 @@ const DEFAULT_SHININESS: f32 = 1.0;
 
 #[derive(Clone, Debug)]
 pub enum Texture {
-    Constant(Vec3),
+    Constant(Vec3A),
     Image(Arc<ImageTexture>),
 }
 
 impl Texture {
     #[inline]
-    pub fn eval(&self, uv: Vec2) -> Vec3 {
+    pub fn eval(&self, uv: Vec2) -> Vec3A {
         match self {
             Texture::Constant(c) => *c,
             Texture::Image(image) => image.bilinear(uv),
@@ -67,7 +67,7 @@ impl Texture {
 pub struct ImageTexture {
     width: usize,
     height: usize,
-    texels: Vec<Vec3>,
+    texels: Vec<Vec3A>,
 }
 
 impl ImageTexture {
@@ -81,19 +81,19 @@ impl ImageTexture {
         let lut: Vec<f32> = (0..256).map(|i| srgb_to_linear(i as f32 / 255.0)).collect();
         let texels = rgb
             .pixels()
-            .map(|p| Vec3::new(lut[p[0] as usize], lut[p[1] as usize], lut[p[2] as usize]))
+            .map(|p| Vec3A::new(lut[p[0] as usize], lut[p[1] as usize], lut[p[2] as usize]))
             .collect();
         Ok(ImageTexture { width, height, texels })
     }
 
     #[cfg(test)]
-    pub fn from_texels(width: usize, height: usize, texels: Vec<Vec3>) -> ImageTexture {
+    pub fn from_texels(width: usize, height: usize, texels: Vec<Vec3A>) -> ImageTexture {
         assert_eq!(texels.len(), width * height);
         ImageTexture { width, height, texels }
     }
 
     /// Bilinear lookup with wrapping. OBJ's v runs up from the bottom row; images run down.
-    pub fn bilinear(&self, uv: Vec2) -> Vec3 {
+    pub fn bilinear(&self, uv: Vec2) -> Vec3A {
         let x = uv.x * self.width as f32 - 0.5;
         let y = (1.0 - uv.y) * self.height as f32 - 0.5;
         let (x0, y0) = (x.floor(), y.floor());
@@ -118,9 +118,9 @@ pub fn linear_to_srgb(v: f32) -> f32 {
 #[derive(Clone, Debug)]
 pub enum Surface {
     /// Lambertian `kd` plus a normalized Phong lobe `ks` (none when `ks` is 0).
-    Phong { kd: Texture, ks: Vec3, exponent: f32 },
+    Phong { kd: Texture, ks: Vec3A, exponent: f32 },
     /// Lambertian `kd` plus an ideal mirror `ks`.
-    DiffuseMirror { kd: Texture, ks: Vec3 },
+    DiffuseMirror { kd: Texture, ks: Vec3A },
     /// Smooth dielectric; `eta` = interior IOR over exterior IOR.
     Dielectric { eta: f32 },
 }
@@ -130,7 +130,7 @@ pub struct Material {
     pub name: String,
     pub surface: Surface,
     /// Emitted radiance `Ke`, front side only; `None` when the material does not emit.
-    pub emission: Option<Vec3>,
+    pub emission: Option<Vec3A>,
     /// The BSDF of an untextured surface, built once rather than at every hit.
     constant_bsdf: Option<Bsdf>,
 }
@@ -139,8 +139,8 @@ pub struct Material {
 impl Default for Material {
     fn default() -> Material {
         let surface = Surface::Phong {
-            kd: Texture::Constant(Vec3::splat(DEFAULT_ALBEDO)),
-            ks: Vec3::ZERO,
+            kd: Texture::Constant(Vec3A::splat(DEFAULT_ALBEDO)),
+            ks: Vec3A::ZERO,
             exponent: DEFAULT_SHININESS,
         };
         Material::new("(default)".into(), surface, None)
@@ -151,17 +151,17 @@ impl Material {
     /// Applies the MTL mapping of the module documentation.
     pub fn from_desc(desc: &MaterialDesc) -> Material {
         let m = &desc.mtl;
-        let ks = m.specular.map_or(Vec3::ZERO, Vec3::from);
+        let ks = m.specular.map_or(Vec3A::ZERO, Vec3A::from);
         let kd = match &desc.diffuse_texture {
             Some(image) => Texture::Image(image.clone()),
             None => {
-                let missing = if ks.max_element() > 0.0 { Vec3::ZERO } else { Vec3::splat(DEFAULT_ALBEDO) };
-                Texture::Constant(m.diffuse.map_or(missing, Vec3::from))
+                let missing = if ks.max_element() > 0.0 { Vec3A::ZERO } else { Vec3A::splat(DEFAULT_ALBEDO) };
+                Texture::Constant(m.diffuse.map_or(missing, Vec3A::from))
             }
         };
         let exponent = m.shininess.unwrap_or(DEFAULT_SHININESS);
         let surface = match m.illumination_model {
-            Some(0 | 1) => Surface::Phong { kd, ks: Vec3::ZERO, exponent },
+            Some(0 | 1) => Surface::Phong { kd, ks: Vec3A::ZERO, exponent },
             Some(3 | 5 | 8) => Surface::DiffuseMirror { kd, ks },
             Some(4 | 6 | 7 | 9) => {
                 Surface::Dielectric { eta: m.optical_density.filter(|&ni| ni > 0.0).unwrap_or(DEFAULT_IOR) }
@@ -169,10 +169,10 @@ impl Material {
             _ if exponent > MIRROR_SHININESS => Surface::DiffuseMirror { kd, ks },
             _ => Surface::Phong { kd, ks, exponent },
         };
-        Material::new(m.name.clone(), surface, m.emissive.map(Vec3::from).filter(|e| e.max_element() > 0.0))
+        Material::new(m.name.clone(), surface, m.emissive.map(Vec3A::from).filter(|e| e.max_element() > 0.0))
     }
 
-    fn new(name: String, surface: Surface, emission: Option<Vec3>) -> Material {
+    fn new(name: String, surface: Surface, emission: Option<Vec3A>) -> Material {
         let mut material = Material { name, surface, emission, constant_bsdf: None };
         if !material.uses_uv() {
             material.constant_bsdf = Some(material.build_bsdf(Vec2::ZERO));
@@ -220,15 +220,15 @@ mod tests {
     #[test]
     fn bilinear_wraps_and_flips_v() {
         // 2×1 texture: left red, right green. v is irrelevant for a single row.
-        let tex = ImageTexture::from_texels(2, 1, vec![Vec3::X, Vec3::Y]);
-        assert!((tex.bilinear(Vec2::new(0.25, 0.5)) - Vec3::X).length() < 1e-6);
-        assert!((tex.bilinear(Vec2::new(0.75, 0.5)) - Vec3::Y).length() < 1e-6);
+        let tex = ImageTexture::from_texels(2, 1, vec![Vec3A::X, Vec3A::Y]);
+        assert!((tex.bilinear(Vec2::new(0.25, 0.5)) - Vec3A::X).length() < 1e-6);
+        assert!((tex.bilinear(Vec2::new(0.75, 0.5)) - Vec3A::Y).length() < 1e-6);
         // Halfway across the wrap seam, the two texels blend equally.
-        assert!((tex.bilinear(Vec2::new(1.0, 0.5)) - Vec3::new(0.5, 0.5, 0.0)).length() < 1e-6);
-        assert!((tex.bilinear(Vec2::new(2.25, 0.5)) - Vec3::X).length() < 1e-6);
+        assert!((tex.bilinear(Vec2::new(1.0, 0.5)) - Vec3A::new(0.5, 0.5, 0.0)).length() < 1e-6);
+        assert!((tex.bilinear(Vec2::new(2.25, 0.5)) - Vec3A::X).length() < 1e-6);
         // 1×2 texture: top row red. OBJ v = 1 is the top of the image.
-        let tall = ImageTexture::from_texels(1, 2, vec![Vec3::X, Vec3::Y]);
-        assert!((tall.bilinear(Vec2::new(0.5, 0.75)) - Vec3::X).length() < 1e-6);
+        let tall = ImageTexture::from_texels(1, 2, vec![Vec3A::X, Vec3A::Y]);
+        assert!((tall.bilinear(Vec2::new(0.5, 0.75)) - Vec3A::X).length() < 1e-6);
     }
 
     /// An MTL material with the given statements (`None`: absent).
@@ -251,20 +251,20 @@ mod tests {
 
     #[test]
     fn mtl_mapping() {
-        let (half, grey, ks3) = (Vec3::splat(0.5), Vec3::splat(DEFAULT_ALBEDO), Vec3::splat(0.3));
+        let (half, grey, ks3) = (Vec3A::splat(0.5), Vec3A::splat(DEFAULT_ALBEDO), Vec3A::splat(0.3));
         let (h, k) = (Some([0.5; 3]), Some([0.3; 3]));
         assert_eq!(bsdf_of(mtl(None, None, None, None, None)), Bsdf::lambertian(grey));
-        assert_eq!(bsdf_of(mtl(None, Some([0.2, 0.3, 0.4]), Some([0.0; 3]), None, None)), Bsdf::lambertian(Vec3::new(0.2, 0.3, 0.4)));
+        assert_eq!(bsdf_of(mtl(None, Some([0.2, 0.3, 0.4]), Some([0.0; 3]), None, None)), Bsdf::lambertian(Vec3A::new(0.2, 0.3, 0.4)));
         assert_eq!(bsdf_of(mtl(Some(1), h, h, Some(20.0), None)), Bsdf::lambertian(half), "illum 1 has no specular");
         assert_eq!(bsdf_of(mtl(Some(2), h, k, Some(20.0), None)), Bsdf::phong(half, ks3, 20.0));
         assert_eq!(bsdf_of(mtl(None, h, k, Some(20.0), None)), Bsdf::phong(half, ks3, 20.0), "no illum: as illum 2");
-        assert_eq!(bsdf_of(mtl(Some(2), None, k, None, None)), Bsdf::phong(Vec3::ZERO, ks3, DEFAULT_SHININESS), "Ks without Kd");
-        assert_eq!(bsdf_of(mtl(Some(2), None, k, Some(1e4), None)), Bsdf::phong(Vec3::ZERO, ks3, 1e4), "the threshold is glossy");
+        assert_eq!(bsdf_of(mtl(Some(2), None, k, None, None)), Bsdf::phong(Vec3A::ZERO, ks3, DEFAULT_SHININESS), "Ks without Kd");
+        assert_eq!(bsdf_of(mtl(Some(2), None, k, Some(1e4), None)), Bsdf::phong(Vec3A::ZERO, ks3, 1e4), "the threshold is glossy");
         assert_eq!(bsdf_of(mtl(Some(2), h, k, Some(10_001.0), None)), Bsdf::diffuse_mirror(half, ks3));
         // The mirror reflects exactly Ks.
-        assert_eq!(bsdf_of(mtl(Some(3), None, Some([1.0; 3]), None, None)), Bsdf::Mirror { reflectance: Vec3::ONE });
+        assert_eq!(bsdf_of(mtl(Some(3), None, Some([1.0; 3]), None, None)), Bsdf::Mirror { reflectance: Vec3A::ONE });
         let coloured = Some([0.9, 0.8, 0.7]);
-        assert_eq!(bsdf_of(mtl(Some(3), Some([0.0; 3]), coloured, Some(5.0), None)), Bsdf::Mirror { reflectance: Vec3::new(0.9, 0.8, 0.7) });
+        assert_eq!(bsdf_of(mtl(Some(3), Some([0.0; 3]), coloured, Some(5.0), None)), Bsdf::Mirror { reflectance: Vec3A::new(0.9, 0.8, 0.7) });
         for illum in [3, 5, 8] {
             assert_eq!(bsdf_of(mtl(Some(illum), h, k, None, None)), Bsdf::diffuse_mirror(half, ks3), "illum {illum}");
         }
@@ -278,30 +278,30 @@ mod tests {
         let Bsdf::Phong { kd, ks, .. } = bsdf_of(mtl(Some(2), Some([0.9, 0.3, 0.3]), Some([0.6; 3]), Some(10.0), None)) else {
             panic!("not Phong")
         };
-        assert!((kd - Vec3::new(0.6, 0.2, 0.2)).abs().max_element() < 1e-6 && (ks - Vec3::splat(0.4)).abs().max_element() < 1e-6);
+        assert!((kd - Vec3A::new(0.6, 0.2, 0.2)).abs().max_element() < 1e-6 && (ks - Vec3A::splat(0.4)).abs().max_element() < 1e-6);
     }
 
     #[test]
     fn emission_and_default_material() {
         let light = tobj::Material { emissive: Some([1.0, 2.0, 3.0]), ..mtl(None, Some([0.0; 3]), None, None, None) };
         let light = Material::from_desc(&MaterialDesc { mtl: light, diffuse_texture: None });
-        assert_eq!(light.emission, Some(Vec3::new(1.0, 2.0, 3.0)));
-        assert_eq!(light.bsdf(Vec2::ZERO), Bsdf::lambertian(Vec3::ZERO));
+        assert_eq!(light.emission, Some(Vec3A::new(1.0, 2.0, 3.0)));
+        assert_eq!(light.bsdf(Vec2::ZERO), Bsdf::lambertian(Vec3A::ZERO));
         let dark = tobj::Material { emissive: Some([0.0; 3]), ..mtl(None, None, None, None, None) };
         assert_eq!(Material::from_desc(&MaterialDesc { mtl: dark, diffuse_texture: None }).emission, None);
         let default = Material::default();
-        assert_eq!(default.bsdf(Vec2::ZERO), Bsdf::Lambertian { albedo: Vec3::splat(DEFAULT_ALBEDO) });
+        assert_eq!(default.bsdf(Vec2::ZERO), Bsdf::Lambertian { albedo: Vec3A::splat(DEFAULT_ALBEDO) });
         assert!(!default.uses_uv() && default.emission.is_none());
     }
 
     #[test]
     fn only_textured_diffuse_surfaces_use_uv() {
-        let image = Arc::new(ImageTexture::from_texels(2, 1, vec![Vec3::X, Vec3::Y]));
+        let image = Arc::new(ImageTexture::from_texels(2, 1, vec![Vec3A::X, Vec3A::Y]));
         let textured = |illum| {
             Material::from_desc(&MaterialDesc { mtl: mtl(Some(illum), None, None, None, None), diffuse_texture: Some(image.clone()) })
         };
         assert!(textured(2).uses_uv() && textured(3).uses_uv());
         assert!(!textured(7).uses_uv(), "glass ignores map_Kd");
-        assert_eq!(textured(2).bsdf(Vec2::new(0.25, 0.5)), Bsdf::lambertian(Vec3::X));
+        assert_eq!(textured(2).bsdf(Vec2::new(0.25, 0.5)), Bsdf::lambertian(Vec3A::X));
     }
 }

@@ -1,6 +1,6 @@
 //! Random numbers, warps with their densities, discrete distributions and MIS.
 
-use glam::{Vec2, Vec3};
+use glam::{Vec2, Vec3A};
 use std::f32::consts::{FRAC_1_PI, FRAC_PI_4, PI};
 
 /// A counter-based generator: every value is a hash of (seed, pixel, sample, dimension), so a
@@ -114,10 +114,10 @@ fn sin_cos_quarter(phi: f32) -> (f32, f32) {
 
 /// Cosine-weighted direction about +z (Malley's method).
 #[inline]
-pub fn square_to_cosine_hemisphere(u: [f32; 2]) -> Vec3 {
+pub fn square_to_cosine_hemisphere(u: [f32; 2]) -> Vec3A {
     let d = square_to_disk_concentric(u);
     let z = (1.0 - d.length_squared()).max(0.0).sqrt();
-    Vec3::new(d.x, d.y, z)
+    Vec3A::new(d.x, d.y, z)
 }
 
 #[inline]
@@ -126,11 +126,11 @@ pub fn cosine_hemisphere_pdf(cos_theta: f32) -> f32 {
 }
 
 #[inline]
-pub fn square_to_uniform_sphere(u: [f32; 2]) -> Vec3 {
+pub fn square_to_uniform_sphere(u: [f32; 2]) -> Vec3A {
     let z = 1.0 - 2.0 * u[0];
     let r = (1.0 - z * z).max(0.0).sqrt();
     let phi = 2.0 * PI * u[1];
-    Vec3::new(r * phi.cos(), r * phi.sin(), z)
+    Vec3A::new(r * phi.cos(), r * phi.sin(), z)
 }
 
 pub const UNIFORM_SPHERE_PDF: f32 = 1.0 / (4.0 * PI);

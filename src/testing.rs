@@ -18,7 +18,7 @@
 //! assert!(report.passed, "{report}");
 //! ```
 
-use glam::{Vec2, Vec3};
+use glam::{Vec2, Vec3A};
 use std::f64::consts::{PI, SQRT_2};
 use std::fmt;
 
@@ -753,8 +753,8 @@ impl SphericalChi2 {
     /// (or None), `pdf` is its density per steradian.
     pub fn run(
         &self,
-        sample: impl FnMut([f32; 2]) -> Option<Vec3>,
-        pdf: impl Fn(Vec3) -> f64,
+        sample: impl FnMut([f32; 2]) -> Option<Vec3A>,
+        pdf: impl Fn(Vec3A) -> f64,
     ) -> Chi2Report {
         let grid = Grid {
             cols: self.phi_bins.max(1),
@@ -763,7 +763,7 @@ impl SphericalChi2 {
             v: [-1.0, 1.0],
             names: ["phi", "cos_theta"],
         };
-        let to_param = |d: Vec3| {
+        let to_param = |d: Vec3A| {
             let d = d.as_dvec3();
             let len = d.length();
             // dφ dcosθ is the solid-angle measure, so the pdf needs no Jacobian.
@@ -772,7 +772,7 @@ impl SphericalChi2 {
         };
         let from_param = |[phi, cos_theta]: [f64; 2]| {
             let sin_theta = (1.0 - cos_theta * cos_theta).max(0.0).sqrt();
-            Vec3::new(
+            Vec3A::new(
                 (sin_theta * phi.cos()) as f32,
                 (sin_theta * phi.sin()) as f32,
                 cos_theta as f32,
@@ -1141,19 +1141,19 @@ mod tests {
         assert!(wrong.p_value < alpha, "{wrong:?}");
     }
 
-    fn cosine_hemisphere(u: [f32; 2]) -> Option<Vec3> {
+    fn cosine_hemisphere(u: [f32; 2]) -> Option<Vec3A> {
         let (r, phi) = (u[0].sqrt(), 2.0 * PI32 * u[1]);
-        Some(Vec3::new(r * phi.cos(), r * phi.sin(), (1.0 - u[0]).sqrt()))
+        Some(Vec3A::new(r * phi.cos(), r * phi.sin(), (1.0 - u[0]).sqrt()))
     }
 
-    fn cosine_pdf(d: Vec3) -> f64 {
+    fn cosine_pdf(d: Vec3A) -> f64 {
         (d.z.max(0.0) as f64) / PI
     }
 
-    fn uniform_sphere(u: [f32; 2]) -> Option<Vec3> {
+    fn uniform_sphere(u: [f32; 2]) -> Option<Vec3A> {
         let z = 1.0 - 2.0 * u[0];
         let (r, phi) = ((1.0 - z * z).max(0.0).sqrt(), 2.0 * PI32 * u[1]);
-        Some(Vec3::new(r * phi.cos(), r * phi.sin(), z))
+        Some(Vec3A::new(r * phi.cos(), r * phi.sin(), z))
     }
 
     #[test]
@@ -1185,7 +1185,7 @@ mod tests {
             n_tests: 3,
             ..Default::default()
         };
-        let tilted = |d: Vec3| cosine_pdf(d) * (1.0 + 0.1 * d.z as f64) / (1.0 + 0.1 * 2.0 / 3.0);
+        let tilted = |d: Vec3A| cosine_pdf(d) * (1.0 + 0.1 * d.z as f64) / (1.0 + 0.1 * 2.0 / 3.0);
         let report = test.run(cosine_hemisphere, tilted);
         assert!(!report.passed && report.problems.is_empty(), "{report}");
         assert!((report.integral - 1.0).abs() < 1e-6, "{report}");
@@ -1208,15 +1208,15 @@ mod tests {
             samples: 100_000,
             ..Default::default()
         };
-        let nan_near_pole = |d: Vec3| if d.z > 0.99 { f64::NAN } else { cosine_pdf(d) };
+        let nan_near_pole = |d: Vec3A| if d.z > 0.99 { f64::NAN } else { cosine_pdf(d) };
         let report = test.run(cosine_hemisphere, nan_near_pole);
         assert!(!report.passed && report.problems.len() == 2, "{report}");
 
-        let negative = |d: Vec3| cosine_pdf(d) - 1e-3;
+        let negative = |d: Vec3A| cosine_pdf(d) - 1e-3;
         assert!(!test.run(cosine_hemisphere, negative).passed);
 
         // Samples below the horizon where the pdf says none can go.
-        let hemisphere = |d: Vec3| if d.z > 0.0 { 1.0 / (2.0 * PI) } else { 0.0 };
+        let hemisphere = |d: Vec3A| if d.z > 0.0 { 1.0 / (2.0 * PI) } else { 0.0 };
         let report = test.run(uniform_sphere, hemisphere);
         assert!(
             !report.passed && report.outcome.statistic == f64::INFINITY,

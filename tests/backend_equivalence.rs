@@ -10,11 +10,11 @@ use fastpt::bench::{incoherent_rays, intersect_all, occluded_all, shadow_segment
 use fastpt::sampling::{square_to_uniform_sphere, Rng};
 use fastpt::scene::{ExtraLights, Scene};
 use fastpt::testing::pixel_z_test;
-use glam::Vec3;
+use glam::Vec3A;
 
 /// Distance from `p` to the nearest edge of triangle `tri`.
-fn edge_distance(p: Vec3, [a, b, c]: [Vec3; 3]) -> f32 {
-    let seg = |s: Vec3, e: Vec3| {
+fn edge_distance(p: Vec3A, [a, b, c]: [Vec3A; 3]) -> f32 {
+    let seg = |s: Vec3A, e: Vec3A| {
         let d = e - s;
         let t = ((p - s).dot(d) / d.length_squared()).clamp(0.0, 1.0);
         (s + t * d - p).length()
@@ -23,13 +23,13 @@ fn edge_distance(p: Vec3, [a, b, c]: [Vec3; 3]) -> f32 {
 }
 
 /// A sliver-heavy mesh: a fan of 20k needle triangles and a strip of 1:10⁴ slivers.
-fn slivers() -> (Vec<Vec3>, Vec<[u32; 3]>) {
-    let mut positions = vec![Vec3::ZERO];
+fn slivers() -> (Vec<Vec3A>, Vec<[u32; 3]>) {
+    let mut positions = vec![Vec3A::ZERO];
     let mut indices = Vec::new();
     let n = 20_000;
     for i in 0..=n {
         let a = i as f32 / n as f32 * std::f32::consts::TAU;
-        positions.push(Vec3::new(a.cos(), a.sin(), 0.0));
+        positions.push(Vec3A::new(a.cos(), a.sin(), 0.0));
     }
     for i in 0..n {
         indices.push([0, i + 1, i + 2]);
@@ -37,8 +37,8 @@ fn slivers() -> (Vec<Vec3>, Vec<[u32; 3]>) {
     let base = positions.len() as u32;
     for i in 0..2_000u32 {
         let x = i as f32 * 1e-4;
-        positions.push(Vec3::new(x - 0.1, -1.0, 0.5));
-        positions.push(Vec3::new(x - 0.1, 1.0, 0.5 + 1e-3 * (i as f32).sin()));
+        positions.push(Vec3A::new(x - 0.1, -1.0, 0.5));
+        positions.push(Vec3A::new(x - 0.1, 1.0, 0.5 + 1e-3 * (i as f32).sin()));
     }
     for i in 0..1_999u32 {
         let (a, b, c, d) = (base + 2 * i, base + 2 * i + 1, base + 2 * i + 2, base + 2 * i + 3);
@@ -53,7 +53,7 @@ fn slivers() -> (Vec<Vec3>, Vec<[u32; 3]>) {
 /// a linear system whose condition grows with the triangle's aspect (longest edge × coordinate
 /// magnitude / twice the area, an absolute error of about ε·aspect) and with 1/cos θ at grazing
 /// incidence (Embree's Möller–Trumbore test; ours is watertight).
-fn tolerances([a, b, c]: [Vec3; 3], ray: &Ray) -> (f32, f32) {
+fn tolerances([a, b, c]: [Vec3A; 3], ray: &Ray) -> (f32, f32) {
     let n = (b - a).cross(c - a);
     let longest = (b - a).length().max((c - b).length()).max((a - c).length());
     let magnitude = a.abs().max(b.abs()).max(c.abs()).max(ray.org.abs()).max_element().max(longest);
@@ -75,7 +75,7 @@ struct Agreement {
     occlusion_disagree: usize,
 }
 
-fn compare(positions: &[Vec3], indices: &[[u32; 3]], rays: &[Ray], coherence: Coherence) -> Agreement {
+fn compare(positions: &[Vec3A], indices: &[[u32; 3]], rays: &[Ray], coherence: Coherence) -> Agreement {
     let mesh = Mesh { positions, indices };
     let bvh = accel::build(BackendKind::Bvh, &mesh, BuildOptions::default()).unwrap();
     let embree = accel::build(BackendKind::Embree, &mesh, BuildOptions::default()).unwrap();
@@ -118,7 +118,7 @@ fn compare(positions: &[Vec3], indices: &[[u32; 3]], rays: &[Ray], coherence: Co
     out
 }
 
-fn check(name: &str, positions: &[Vec3], indices: &[[u32; 3]], incoherent: Vec<Ray>, coherent: Vec<Ray>) {
+fn check(name: &str, positions: &[Vec3A], indices: &[[u32; 3]], incoherent: Vec<Ray>, coherent: Vec<Ray>) {
     for (kind, rays, coherence) in [("incoherent", incoherent, Coherence::Incoherent), ("coherent", coherent, Coherence::Coherent)] {
         let r = compare(positions, indices, &rays, coherence);
         let allowed = r.rays / 10_000;
@@ -134,8 +134,8 @@ fn check(name: &str, positions: &[Vec3], indices: &[[u32; 3]], incoherent: Vec<R
 }
 
 /// Camera-like rays: a 4×4-blocked grid from `eye` towards the scene's centre.
-fn coherent_rays(eye: Vec3, target: Vec3, n: u32) -> Vec<Ray> {
-    let desc = fastpt::camera::CameraDesc { eye, look_at: target, up: Vec3::Y, fov: 50.0 };
+fn coherent_rays(eye: Vec3A, target: Vec3A, n: u32) -> Vec<Ray> {
+    let desc = fastpt::camera::CameraDesc { eye, look_at: target, up: Vec3A::Y, fov: 50.0 };
     let camera = fastpt::camera::Camera::new(&desc, n, n).unwrap();
     fastpt::bench::camera_rays(&camera)
 }
@@ -150,20 +150,20 @@ fn backends_agree_ray_by_ray() {
     for rel in ["cornell-box/cornell-box.obj", "displaced-sphere/displaced-sphere.obj"] {
         let s = scene(rel);
         let centre = 0.5 * (s.bounds.0 + s.bounds.1);
-        let eye = centre + Vec3::new(0.1, 0.2, 2.5) * (s.bounds.1 - s.bounds.0).length();
+        let eye = centre + Vec3A::new(0.1, 0.2, 2.5) * (s.bounds.1 - s.bounds.0).length();
         check(rel, &s.positions, &s.triangles, incoherent_rays(&s, 100_000, 7), coherent_rays(eye, centre, 320));
     }
     let (positions, indices) = slivers();
     let incoherent: Vec<Ray> = (0..100_000u64)
         .map(|i| {
             let rng = Rng::new(5, i, 0);
-            let org = Vec3::new(rng.get(0) * 2.0 - 1.0, rng.get(1) * 2.0 - 1.0, 1.5 + rng.get(2));
+            let org = Vec3A::new(rng.get(0) * 2.0 - 1.0, rng.get(1) * 2.0 - 1.0, 1.5 + rng.get(2));
             let mut dir = square_to_uniform_sphere(rng.get2(3));
             dir.z = -dir.z.abs();
             Ray { org, tmin: 0.0, dir, tmax: f32::INFINITY }
         })
         .collect();
-    check("slivers", &positions, &indices, incoherent, coherent_rays(Vec3::new(0.05, 0.02, 3.0), Vec3::ZERO, 320));
+    check("slivers", &positions, &indices, incoherent, coherent_rays(Vec3A::new(0.05, 0.02, 3.0), Vec3A::ZERO, 320));
 }
 
 #[test]

@@ -7,7 +7,7 @@ mod common;
 use common::{render_bvh, temp_dir};
 use fastpt::camera::{Camera, CameraDesc};
 use fastpt::testing::{pixel_p_value, sidak_alpha};
-use glam::Vec3;
+use glam::Vec3A;
 use std::f64::consts::PI;
 
 const RHO: f64 = 0.5;
@@ -25,13 +25,13 @@ fn plane_scene() -> std::path::PathBuf {
 const CAMERA: [&str; 10] = ["--eye", "0.2,0.1,3", "--look-at", "0,0,0", "--up", "0,1,0", "--fov", "70", "--width", "32"];
 
 fn camera() -> Camera {
-    let desc = CameraDesc { eye: Vec3::new(0.2, 0.1, 3.0), look_at: Vec3::ZERO, up: Vec3::Y, fov: 70.0 };
+    let desc = CameraDesc { eye: Vec3A::new(0.2, 0.1, 3.0), look_at: Vec3A::ZERO, up: Vec3A::Y, fov: 70.0 };
     Camera::new(&desc, SIZE, SIZE).unwrap()
 }
 
 /// The pixel's expected value: the radiance `at(point)` averaged over the pixel's box
 /// filter footprint, by 16×16 midpoint quadrature (far below the render's noise).
-fn expected_image(radiance: impl Fn(Vec3) -> f64) -> Vec<f64> {
+fn expected_image(radiance: impl Fn(Vec3A) -> f64) -> Vec<f64> {
     let cam = camera();
     let n = 16;
     (0..SIZE * SIZE)
@@ -78,7 +78,7 @@ fn assert_matches(args: &[&str], expected: &[f64]) {
 
 #[test]
 fn point_light_over_a_plane() {
-    let (light, intensity) = (Vec3::new(0.3, -0.2, 1.0), 5.0);
+    let (light, intensity) = (Vec3A::new(0.3, -0.2, 1.0), 5.0);
     let expected = expected_image(|p| {
         let d = light - p;
         let r2 = d.length_squared() as f64;
@@ -89,8 +89,8 @@ fn point_light_over_a_plane() {
 
 #[test]
 fn spot_light_over_a_plane() {
-    let (light, intensity) = (Vec3::new(0.1, 0.2, 1.5), 8.0);
-    let axis = (Vec3::new(0.3, 0.0, 0.0) - light).normalize();
+    let (light, intensity) = (Vec3A::new(0.1, 0.2, 1.5), 8.0);
+    let axis = (Vec3A::new(0.3, 0.0, 0.0) - light).normalize();
     let (cos_cutoff, cos_start) = (30f64.to_radians().cos(), 20f64.to_radians().cos());
     let expected = expected_image(|p| {
         let d = light - p;
@@ -104,7 +104,7 @@ fn spot_light_over_a_plane() {
 
 #[test]
 fn directional_light_over_a_plane() {
-    let direction = Vec3::new(0.3, 0.2, -1.0).normalize();
+    let direction = Vec3A::new(0.3, 0.2, -1.0).normalize();
     let irradiance = 2.0;
     let expected = expected_image(|_| RHO / PI * irradiance * (-direction.z) as f64);
     assert_matches(&["--dir-light", "0.3,0.2,-1:2,2,2"], &expected);

@@ -9,7 +9,7 @@ use fastpt::accel::embree::{
     self, EmbreeBackend, QueryContext, RayHitPacket, RayLanes, RayPacket, ValidMask, INVALID_ID,
 };
 use fastpt::accel::{Backend, BuildOptions, Coherence, Hit, Mesh, Quality, Ray};
-use glam::Vec3;
+use glam::Vec3A;
 
 /// Memory the library must leave alone.
 const FILL: u32 = 0xA5A5_A5A5;
@@ -25,11 +25,11 @@ struct GuardedContext {
     guard: [u32; 14],
 }
 
-const POSITIONS: [Vec3; 4] = [
-    Vec3::new(-1.0, -1.0, 0.0),
-    Vec3::new(1.0, -1.0, 0.0),
-    Vec3::new(1.0, 1.0, 0.0),
-    Vec3::new(-1.0, 1.0, 0.0),
+const POSITIONS: [Vec3A; 4] = [
+    Vec3A::new(-1.0, -1.0, 0.0),
+    Vec3A::new(1.0, -1.0, 0.0),
+    Vec3A::new(1.0, 1.0, 0.0),
+    Vec3A::new(-1.0, 1.0, 0.0),
 ];
 /// Triangle 0 is the half of the square where x + y < 0.
 const INDICES: [[u32; 3]; 2] = [[0, 1, 3], [1, 2, 3]];
@@ -41,7 +41,7 @@ fn square(options: BuildOptions) -> EmbreeBackend {
 /// A ray down onto the square at a point that differs per lane; the hit is at t = 1.
 fn lane_ray(lane: usize) -> Ray {
     let (x, y) = (-0.85 + 0.11 * lane as f32, 0.3 - 0.07 * lane as f32);
-    Ray { org: Vec3::new(x, y, 2.0), tmin: 0.0, dir: Vec3::new(0.0, 0.0, -2.0), tmax: f32::INFINITY }
+    Ray { org: Vec3A::new(x, y, 2.0), tmin: 0.0, dir: Vec3A::new(0.0, 0.0, -2.0), tmax: f32::INFINITY }
 }
 
 fn expected_prim(ray: &Ray) -> u32 {
@@ -179,7 +179,7 @@ fn batches_map_hits_back() {
         .map(|i| {
             let ray = lane_ray(i % 16);
             match i % 5 {
-                0 => Ray { org: ray.org + Vec3::new(3.0, 0.0, 0.0), ..ray },
+                0 => Ray { org: ray.org + Vec3A::new(3.0, 0.0, 0.0), ..ray },
                 1 => Ray { tmax: 0.9, ..ray },
                 2 => Ray { tmin: 1.1, ..ray },
                 _ => ray,
@@ -220,10 +220,10 @@ fn segment_ends_are_open() {
     for robust in [false, true] {
         let backend = square(BuildOptions { robust, quality: Quality::Medium });
         let down = lane_ray(2); // hits at exactly t = 1
-        let on_plane = Ray { org: Vec3::new(down.org.x, down.org.y, 0.0), ..down };
+        let on_plane = Ray { org: Vec3A::new(down.org.x, down.org.y, 0.0), ..down };
         let cases = [
-            (Ray { dir: Vec3::new(0.3, 0.2, -1.0), ..on_plane }, false),
-            (Ray { dir: Vec3::Z, ..on_plane }, false),
+            (Ray { dir: Vec3A::new(0.3, 0.2, -1.0), ..on_plane }, false),
+            (Ray { dir: Vec3A::Z, ..on_plane }, false),
             (Ray { tmax: 1.0, ..down }, false),
             (Ray { tmin: 1.0, ..down }, false),
             (Ray { tmax: 1.0f32.next_up(), ..down }, true),

@@ -119,7 +119,7 @@ fn furnace_with_diffuse_plus_mirror_walls_still_sums_the_series() {
 fn a_glass_sphere_is_invisible_in_a_furnace() {
     // Walls that only emit: radiance is Le everywhere, and a lossless dielectric changes no
     // expectation (the η² scalings entering and leaving cancel).
-    let (positions, indices) = icosphere(3, 0.5, glam::Vec3::new(0.05, -0.02, 0.1));
+    let (positions, indices) = icosphere(3, 0.5, glam::Vec3A::new(0.05, -0.02, 0.1));
     let base = 30; // the furnace writes 6 faces × 5 vertices first
     let mut extra = String::from("usemtl glass\n");
     for p in &positions {

@@ -5,11 +5,11 @@
 use fastpt::accel::triangle::WatertightRay;
 use fastpt::light::{Light, LightCollection, LightSelect};
 use fastpt::testing::{chi2_discrete, Pcg32, SphericalChi2};
-use glam::Vec3;
+use glam::Vec3A;
 
-fn triangle(tri: u32, p: [Vec3; 3], radiance: f32) -> Light {
+fn triangle(tri: u32, p: [Vec3A; 3], radiance: f32) -> Light {
     let cross = (p[1] - p[0]).cross(p[2] - p[0]);
-    Light::Triangle { tri, p, n: cross.normalize(), area: 0.5 * cross.length(), radiance: Vec3::splat(radiance) }
+    Light::Triangle { tri, p, n: cross.normalize(), area: 0.5 * cross.length(), radiance: Vec3A::splat(radiance) }
 }
 
 /// Lights around the origin that do not overlap as seen from it: triangles of different
@@ -18,16 +18,16 @@ fn triangle(tri: u32, p: [Vec3; 3], radiance: f32) -> Light {
 fn lights() -> Vec<Light> {
     vec![
         // Faces away from every reference point used here: its samples fail.
-        triangle(0, [Vec3::new(-1.0, -1.0, 2.0), Vec3::new(1.0, -1.0, 2.0), Vec3::new(0.0, 1.0, 2.0)], 1.0),
-        triangle(1, [Vec3::new(3.0, 0.0, -1.0), Vec3::new(3.0, 0.5, -1.0), Vec3::new(3.0, 0.0, 3.0)], 4.0).flip(),
-        triangle(2, [Vec3::new(0.0, -0.5, -0.5), Vec3::new(0.3, -0.5, -0.5), Vec3::new(0.0, -0.5, -0.2)], 0.5).flip(),
-        triangle(3, [Vec3::new(-2.0, 2.0, 0.0), Vec3::new(-2.0, 2.0, 1.0), Vec3::new(-1.0, 2.0, 0.0)], 2.0).flip(),
+        triangle(0, [Vec3A::new(-1.0, -1.0, 2.0), Vec3A::new(1.0, -1.0, 2.0), Vec3A::new(0.0, 1.0, 2.0)], 1.0),
+        triangle(1, [Vec3A::new(3.0, 0.0, -1.0), Vec3A::new(3.0, 0.5, -1.0), Vec3A::new(3.0, 0.0, 3.0)], 4.0).flip(),
+        triangle(2, [Vec3A::new(0.0, -0.5, -0.5), Vec3A::new(0.3, -0.5, -0.5), Vec3A::new(0.0, -0.5, -0.2)], 0.5).flip(),
+        triangle(3, [Vec3A::new(-2.0, 2.0, 0.0), Vec3A::new(-2.0, 2.0, 1.0), Vec3A::new(-1.0, 2.0, 0.0)], 2.0).flip(),
         // Off the poles of the test's (cos θ, φ) grid, where a sliver of a cell is hard to integrate.
-        triangle(4, [Vec3::new(1.0, 0.3, -3.0), Vec3::new(2.0, 0.3, -3.0), Vec3::new(1.0, 1.3, -3.0)], 3.0),
-        Light::Point { position: Vec3::new(0.5, 0.5, 0.5), intensity: Vec3::splat(10.0) },
-        Light::Spot { position: Vec3::Z, axis: -Vec3::Z, intensity: Vec3::splat(3.0), cos_falloff_start: 0.9, cos_cutoff: 0.5 },
-        Light::Directional { direction: Vec3::new(0.0, -0.6, -0.8), irradiance: Vec3::splat(0.2) },
-        Light::Environment { radiance: Vec3::splat(0.05) },
+        triangle(4, [Vec3A::new(1.0, 0.3, -3.0), Vec3A::new(2.0, 0.3, -3.0), Vec3A::new(1.0, 1.3, -3.0)], 3.0),
+        Light::Point { position: Vec3A::new(0.5, 0.5, 0.5), intensity: Vec3A::splat(10.0) },
+        Light::Spot { position: Vec3A::Z, axis: -Vec3A::Z, intensity: Vec3A::splat(3.0), cos_falloff_start: 0.9, cos_cutoff: 0.5 },
+        Light::Directional { direction: Vec3A::new(0.0, -0.6, -0.8), irradiance: Vec3A::splat(0.2) },
+        Light::Environment { radiance: Vec3A::splat(0.05) },
     ]
 }
 
@@ -51,7 +51,7 @@ fn is_delta(light: &Light) -> bool {
 
 /// The solid-angle density of light sampling in direction `w` from `x`: every triangle the
 /// direction passes through contributes (none overlap here), plus the environment.
-fn density(lc: &LightCollection, x: Vec3, w: Vec3) -> f64 {
+fn density(lc: &LightCollection, x: Vec3A, w: Vec3A) -> f64 {
     let ray = WatertightRay::new(x, w);
     let mut pdf = lc.pdf_environment() as f64;
     for light in lc.lights() {
@@ -66,7 +66,7 @@ fn density(lc: &LightCollection, x: Vec3, w: Vec3) -> f64 {
 
 #[test]
 fn sampled_directions_follow_the_luminaire_pdf() {
-    let x = Vec3::new(0.1, -0.05, 0.2);
+    let x = Vec3A::new(0.1, -0.05, 0.2);
     for select in [LightSelect::Power, LightSelect::Uniform] {
         let lc = LightCollection::new(lights(), 5, select, 4.0);
         // Selection numbers from a hash, independent of the test's own generator.
@@ -91,7 +91,7 @@ fn sampled_directions_follow_the_luminaire_pdf() {
 
 #[test]
 fn sample_reports_the_density_pdf_functions_give() {
-    let x = Vec3::new(-0.2, 0.3, 0.1);
+    let x = Vec3A::new(-0.2, 0.3, 0.1);
     let lc = LightCollection::new(lights(), 5, LightSelect::Power, 4.0);
     let mut rng = Pcg32::new(5);
     let mut checked = 0;
@@ -117,7 +117,7 @@ fn sample_reports_the_density_pdf_functions_give() {
 
 #[test]
 fn selection_frequency_matches_pmf() {
-    let x = Vec3::new(0.0, 0.0, 0.5);
+    let x = Vec3A::new(0.0, 0.0, 0.5);
     for select in [LightSelect::Power, LightSelect::Uniform] {
         let lc = LightCollection::new(lights(), 5, select, 4.0);
         let n = 400_000u64;
@@ -143,9 +143,9 @@ fn selection_frequency_matches_pmf() {
 
 #[test]
 fn a_single_light_needs_no_selection() {
-    let lc = LightCollection::new(vec![Light::Point { position: Vec3::Y, intensity: Vec3::ONE }], 0, LightSelect::Power, 1.0);
+    let lc = LightCollection::new(vec![Light::Point { position: Vec3A::Y, intensity: Vec3A::ONE }], 0, LightSelect::Power, 1.0);
     assert_eq!(lc.pmf(0), 1.0);
-    let s = lc.sample(0.999, [0.5, 0.5], Vec3::ZERO).unwrap();
+    let s = lc.sample(0.999, [0.5, 0.5], Vec3A::ZERO).unwrap();
     assert_eq!(s.pdf, fastpt::sampling::Pdf::Discrete(1.0));
-    assert!((s.radiance - Vec3::ONE).length() < 1e-6, "intensity / r² with r = 1");
+    assert!((s.radiance - Vec3A::ONE).length() < 1e-6, "intensity / r² with r = 1");
 }

@@ -3,7 +3,7 @@
 
 use fastpt::accel::{self, BackendKind, BuildOptions, Coherence, Hit, Mesh, Ray};
 use fastpt::sampling::{square_to_uniform_sphere, Rng};
-use glam::Vec3;
+use glam::Vec3A;
 
 mod common;
 use common::icosphere;
@@ -22,7 +22,7 @@ fn configurations() -> Vec<(BackendKind, bool, bool)> {
 #[test]
 fn rays_from_inside_a_closed_sphere_never_escape() {
     // Off-origin and at two scales, so vertex coordinates are not round numbers.
-    for (radius, centre) in [(1.0, Vec3::new(0.3, -0.2, 0.1)), (1e-3, Vec3::new(5.0, 5.0, -5.0)), (1e4, Vec3::new(-3e4, 1e3, 0.0))] {
+    for (radius, centre) in [(1.0, Vec3A::new(0.3, -0.2, 0.1)), (1e-3, Vec3A::new(5.0, 5.0, -5.0)), (1e4, Vec3A::new(-3e4, 1e3, 0.0))] {
         let (positions, indices) = icosphere(5, radius, centre);
         let mesh = Mesh { positions: &positions, indices: &indices };
         // Rays aimed exactly at vertices and edge midpoints are the hardest: they graze the

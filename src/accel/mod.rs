@@ -9,14 +9,14 @@ pub mod triangle;
 pub use bvh::BvhBackend;
 
 use crate::error::Error;
-use glam::Vec3;
+use glam::Vec3A;
 
 /// A ray segment `org + t·dir` for `t` in `(tmin, tmax)`. `dir` need not be unit length.
 #[derive(Clone, Copy, Debug)]
 pub struct Ray {
-    pub org: Vec3,
+    pub org: Vec3A,
     pub tmin: f32,
-    pub dir: Vec3,
+    pub dir: Vec3A,
     pub tmax: f32,
 }
 
@@ -49,7 +49,7 @@ pub enum Coherence {
 /// The triangle soup every backend is built from. Triangle `i` is `indices[i]`,
 /// and hit `prim` ids index this list.
 pub struct Mesh<'a> {
-    pub positions: &'a [Vec3],
+    pub positions: &'a [Vec3A],
     pub indices: &'a [[u32; 3]],
 }
 

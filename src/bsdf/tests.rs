@@ -11,10 +11,10 @@ const ANGLES: [f32; 4] = [0.0, 45.0, 80.0, 89.5];
 
 /// `wo` at polar angle `theta_deg` on the front or back side. The azimuth is off the axes, so
 /// no frame construction is tested only in a special case.
-fn wo_at(theta_deg: f32, back: bool) -> Vec3 {
+fn wo_at(theta_deg: f32, back: bool) -> Vec3A {
     let (s, c) = theta_deg.to_radians().sin_cos();
     let (sp, cp) = 0.7f32.sin_cos();
-    Vec3::new(s * cp, s * sp, if back { -c } else { c })
+    Vec3A::new(s * cp, s * sp, if back { -c } else { c })
 }
 
 /// Every incident direction of the statistical tests: each angle from the front and the back.
@@ -22,8 +22,8 @@ fn incident() -> impl Iterator<Item = (f32, bool)> {
     ANGLES.into_iter().flat_map(|t| [(t, false), (t, true)])
 }
 
-fn flip_z(w: Vec3) -> Vec3 {
-    Vec3::new(w.x, w.y, -w.z)
+fn flip_z(w: Vec3A) -> Vec3A {
+    Vec3A::new(w.x, w.y, -w.z)
 }
 
 /// The largest f32 below 1: a lobe-selection number that picks the last lobe.
@@ -40,10 +40,10 @@ const U_LAST: f32 = 1.0 - f32::EPSILON / 2.0;
 /// keeps the density bounded away from the axis, where the diffuse part of a mixture lives.
 fn zoomed_chi2(
     test: &SphericalChi2,
-    axis: Vec3,
+    axis: Vec3A,
     s: f64,
-    mut sample: impl FnMut([f32; 2]) -> Option<Vec3>,
-    pdf: impl Fn(Vec3) -> f64,
+    mut sample: impl FnMut([f32; 2]) -> Option<Vec3A>,
+    pdf: impl Fn(Vec3A) -> f64,
 ) -> Chi2Report {
     let axis = axis.as_dvec3().normalize();
     let (t, b) = axis.any_orthonormal_pair();
@@ -56,12 +56,12 @@ fn zoomed_chi2(
         let z = 1.0 - 2.0 * (s * w).ln_1p() / log_range;
         let r = (1.0 - z * z).max(0.0).sqrt();
         let phi = d.dot(b).atan2(d.dot(t));
-        (DVec3::new(r * phi.cos(), r * phi.sin(), z).as_vec3(), w)
+        (DVec3::new(r * phi.cos(), r * phi.sin(), z).as_vec3a(), w)
     };
     // The harness evaluates the pdf at each sample right after drawing it. At that point the
     // exact direction is used, because the round trip through (φ', z') in f32 could move a
     // direction just above the horizon below it.
-    let last: Cell<Option<(Vec3, Vec3, f64)>> = Cell::new(None);
+    let last: Cell<Option<(Vec3A, Vec3A, f64)>> = Cell::new(None);
     test.run(
         |u| {
             let wi = sample(u)?;
@@ -78,7 +78,7 @@ fn zoomed_chi2(
                     let sin_alpha = (w * (2.0 - w)).max(0.0).sqrt();
                     let phi = v.y.atan2(v.x);
                     let d = (t * phi.cos() + b * phi.sin()) * sin_alpha + axis * (1.0 - w);
-                    (d.as_vec3(), w)
+                    (d.as_vec3a(), w)
                 }
             };
             pdf(wi) * jacobian(w)
@@ -90,7 +90,7 @@ fn zoomed_chi2(
 /// and specular samples count as failed, so the tested density is `pdf()`. It integrates to the
 /// probability of the smooth part, so the specular selection probability is tested too.
 /// `zoom`: the axis and stretch of `zoomed_chi2`, or the plain (φ, cos θ) grid.
-fn smooth_chi2(bsdf: Bsdf, wo: Vec3, test: &SphericalChi2, zoom: Option<(Vec3, f64)>) -> Chi2Report {
+fn smooth_chi2(bsdf: Bsdf, wo: Vec3A, test: &SphericalChi2, zoom: Option<(Vec3A, f64)>) -> Chi2Report {
     let mut lobe_rng = Pcg32::new(test.seed ^ 0x9e37_79b9);
     let sample = move |u| {
         let s = bsdf.sample(wo, lobe_rng.next_f32(), u)?;
@@ -136,9 +136,9 @@ fn chi2_family(bsdfs: &[Bsdf], zoomed: bool) {
 fn diffuse_lobes_fit_their_pdf() {
     chi2_family(
         &[
-            Bsdf::lambertian(Vec3::splat(0.7)),
-            Bsdf::diffuse_mirror(Vec3::splat(0.5), Vec3::splat(0.3)),
-            Bsdf::diffuse_mirror(Vec3::new(0.6, 0.2, 0.1), Vec3::new(0.1, 0.1, 0.3)),
+            Bsdf::lambertian(Vec3A::splat(0.7)),
+            Bsdf::diffuse_mirror(Vec3A::splat(0.5), Vec3A::splat(0.3)),
+            Bsdf::diffuse_mirror(Vec3A::new(0.6, 0.2, 0.1), Vec3A::new(0.1, 0.1, 0.3)),
         ],
         false,
     );
@@ -146,7 +146,7 @@ fn diffuse_lobes_fit_their_pdf() {
 
 #[test]
 fn glossy_lobes_fit_their_pdf() {
-    let lobes: Vec<Bsdf> = [1.0, 10.0, 100.0, 1e4].map(|n| Bsdf::phong(Vec3::ZERO, Vec3::splat(0.8), n)).into();
+    let lobes: Vec<Bsdf> = [1.0, 10.0, 100.0, 1e4].map(|n| Bsdf::phong(Vec3A::ZERO, Vec3A::splat(0.8), n)).into();
     chi2_family(&lobes, true);
 }
 
@@ -154,10 +154,10 @@ fn glossy_lobes_fit_their_pdf() {
 fn diffuse_glossy_mixtures_fit_their_pdf() {
     chi2_family(
         &[
-            Bsdf::phong(Vec3::splat(0.5), Vec3::splat(0.3), 1.0),
-            Bsdf::phong(Vec3::new(0.7, 0.1, 0.1), Vec3::splat(0.2), 10.0),
-            Bsdf::phong(Vec3::splat(0.5), Vec3::splat(0.3), 100.0),
-            Bsdf::phong(Vec3::splat(0.2), Vec3::splat(0.6), 1e4),
+            Bsdf::phong(Vec3A::splat(0.5), Vec3A::splat(0.3), 1.0),
+            Bsdf::phong(Vec3A::new(0.7, 0.1, 0.1), Vec3A::splat(0.2), 10.0),
+            Bsdf::phong(Vec3A::splat(0.5), Vec3A::splat(0.3), 100.0),
+            Bsdf::phong(Vec3A::splat(0.2), Vec3A::splat(0.6), 1e4),
         ],
         true,
     );
@@ -168,7 +168,7 @@ fn diffuse_glossy_mixtures_fit_their_pdf() {
 #[test]
 fn broad_glossy_mixtures_fit_their_pdf_on_the_plain_grid() {
     chi2_family(
-        &[Bsdf::phong(Vec3::ZERO, Vec3::splat(0.8), 1.0), Bsdf::phong(Vec3::splat(0.5), Vec3::splat(0.3), 10.0)],
+        &[Bsdf::phong(Vec3A::ZERO, Vec3A::splat(0.8), 1.0), Bsdf::phong(Vec3A::splat(0.5), Vec3A::splat(0.3), 10.0)],
         false,
     );
 }
@@ -176,13 +176,13 @@ fn broad_glossy_mixtures_fit_their_pdf_on_the_plain_grid() {
 /// Every configuration of the reflecting BSDFs that the deterministic tests cover.
 fn reflecting_bsdfs() -> Vec<Bsdf> {
     vec![
-        Bsdf::lambertian(Vec3::new(0.8, 0.5, 0.2)),
-        Bsdf::phong(Vec3::ZERO, Vec3::splat(0.9), 0.0),
-        Bsdf::phong(Vec3::ZERO, Vec3::new(0.9, 0.6, 0.3), 10.0),
-        Bsdf::phong(Vec3::splat(0.4), Vec3::splat(0.5), 1e4),
-        Bsdf::phong(Vec3::new(0.7, 0.1, 0.1), Vec3::splat(0.2), 100.0),
-        Bsdf::mirror(Vec3::new(0.9, 0.8, 0.7)),
-        Bsdf::diffuse_mirror(Vec3::new(0.6, 0.2, 0.1), Vec3::splat(0.3)),
+        Bsdf::lambertian(Vec3A::new(0.8, 0.5, 0.2)),
+        Bsdf::phong(Vec3A::ZERO, Vec3A::splat(0.9), 0.0),
+        Bsdf::phong(Vec3A::ZERO, Vec3A::new(0.9, 0.6, 0.3), 10.0),
+        Bsdf::phong(Vec3A::splat(0.4), Vec3A::splat(0.5), 1e4),
+        Bsdf::phong(Vec3A::new(0.7, 0.1, 0.1), Vec3A::splat(0.2), 100.0),
+        Bsdf::mirror(Vec3A::new(0.9, 0.8, 0.7)),
+        Bsdf::diffuse_mirror(Vec3A::new(0.6, 0.2, 0.1), Vec3A::splat(0.3)),
     ]
 }
 
@@ -220,7 +220,7 @@ fn reflecting_bsdfs_are_two_sided() {
             let wi = crate::sampling::square_to_uniform_sphere(rng.next_2d());
             assert_eq!(bsdf.eval(wo, wi), bsdf.eval(flip_z(wo), flip_z(wi)), "{bsdf:?}");
             assert_eq!(bsdf.pdf(wo, wi), bsdf.pdf(flip_z(wo), flip_z(wi)), "{bsdf:?}");
-            assert_eq!(bsdf.eval(wo, flip_z(wi)) * bsdf.eval(wo, wi), Vec3::ZERO, "{bsdf:?} transmits");
+            assert_eq!(bsdf.eval(wo, flip_z(wi)) * bsdf.eval(wo, wi), Vec3A::ZERO, "{bsdf:?} transmits");
         }
     }
 }
@@ -231,12 +231,12 @@ fn reflecting_bsdfs_are_two_sided() {
 
 /// Per-channel mean and standard error of the weight value/pdf over `n` samples at `wo`. Failed
 /// samples count as 0, so this estimates the directional albedo.
-fn albedo(bsdf: Bsdf, wo: Vec3, n: usize, seed: u64) -> [MeanEstimate; 3] {
+fn albedo(bsdf: Bsdf, wo: Vec3A, n: usize, seed: u64) -> [MeanEstimate; 3] {
     let mut rng = Pcg32::new(seed);
-    let weights: Vec<Vec3> = (0..n)
+    let weights: Vec<Vec3A> = (0..n)
         .map(|_| {
             let (u_lobe, u) = (rng.next_f32(), rng.next_2d());
-            bsdf.sample(wo, u_lobe, u).map_or(Vec3::ZERO, |s| s.value / s.pdf.value())
+            bsdf.sample(wo, u_lobe, u).map_or(Vec3A::ZERO, |s| s.value / s.pdf.value())
         })
         .collect();
     [0, 1, 2].map(|c| MeanEstimate::from_samples(weights.iter().map(|w| w[c] as f64)))
@@ -249,26 +249,26 @@ fn albedo(bsdf: Bsdf, wo: Vec3, n: usize, seed: u64) -> [MeanEstimate; 3] {
 #[test]
 fn albedo_never_exceeds_one() {
     let bsdfs = [
-        Bsdf::lambertian(Vec3::ONE),
-        Bsdf::phong(Vec3::ZERO, Vec3::ONE, 0.0),
-        Bsdf::phong(Vec3::ZERO, Vec3::ONE, 1.0),
-        Bsdf::phong(Vec3::ZERO, Vec3::ONE, 10.0),
-        Bsdf::phong(Vec3::ZERO, Vec3::ONE, 100.0),
-        Bsdf::phong(Vec3::ZERO, Vec3::ONE, 1e4),
-        Bsdf::phong(Vec3::splat(0.5), Vec3::splat(0.5), 10.0),
-        Bsdf::phong(Vec3::new(0.9, 0.2, 0.1), Vec3::new(0.1, 0.8, 0.2), 100.0),
+        Bsdf::lambertian(Vec3A::ONE),
+        Bsdf::phong(Vec3A::ZERO, Vec3A::ONE, 0.0),
+        Bsdf::phong(Vec3A::ZERO, Vec3A::ONE, 1.0),
+        Bsdf::phong(Vec3A::ZERO, Vec3A::ONE, 10.0),
+        Bsdf::phong(Vec3A::ZERO, Vec3A::ONE, 100.0),
+        Bsdf::phong(Vec3A::ZERO, Vec3A::ONE, 1e4),
+        Bsdf::phong(Vec3A::splat(0.5), Vec3A::splat(0.5), 10.0),
+        Bsdf::phong(Vec3A::new(0.9, 0.2, 0.1), Vec3A::new(0.1, 0.8, 0.2), 100.0),
         // kd + ks = 1.4: the constructor scales it down to 1.
-        Bsdf::phong(Vec3::splat(0.8), Vec3::splat(0.6), 20.0),
-        Bsdf::diffuse_mirror(Vec3::splat(0.5), Vec3::splat(0.5)),
-        Bsdf::diffuse_mirror(Vec3::new(0.7, 0.2, 0.1), Vec3::splat(0.3)),
-        Bsdf::mirror(Vec3::ONE),
+        Bsdf::phong(Vec3A::splat(0.8), Vec3A::splat(0.6), 20.0),
+        Bsdf::diffuse_mirror(Vec3A::splat(0.5), Vec3A::splat(0.5)),
+        Bsdf::diffuse_mirror(Vec3A::new(0.7, 0.2, 0.1), Vec3A::splat(0.3)),
+        Bsdf::mirror(Vec3A::ONE),
     ];
     let mut failures = Vec::new();
     for (k, bsdf) in bsdfs.into_iter().enumerate() {
         let (kd, ks, exact_at_every_angle) = match bsdf {
-            Bsdf::Lambertian { albedo } => (albedo, Vec3::ZERO, true),
+            Bsdf::Lambertian { albedo } => (albedo, Vec3A::ZERO, true),
             Bsdf::Phong { kd, ks, .. } => (kd, ks, false),
-            Bsdf::Mirror { reflectance } => (Vec3::ZERO, reflectance, true),
+            Bsdf::Mirror { reflectance } => (Vec3A::ZERO, reflectance, true),
             Bsdf::DiffuseMirror { kd, ks, .. } => (kd, ks, true),
             Bsdf::Dielectric { .. } => unreachable!(),
         };
@@ -294,33 +294,33 @@ fn albedo_never_exceeds_one() {
 
 #[test]
 fn constructors_conserve_energy() {
-    let Bsdf::Phong { kd, ks, p_glossy, .. } = Bsdf::phong(Vec3::new(0.9, 0.1, 0.1), Vec3::new(0.3, 0.2, 0.2), 10.0) else {
+    let Bsdf::Phong { kd, ks, p_glossy, .. } = Bsdf::phong(Vec3A::new(0.9, 0.1, 0.1), Vec3A::new(0.3, 0.2, 0.2), 10.0) else {
         panic!("not Phong")
     };
     assert!(((kd + ks).max_element() - 1.0).abs() < 1e-6, "{kd} + {ks}");
-    assert!((kd - Vec3::new(0.75, 1.0 / 12.0, 1.0 / 12.0)).abs().max_element() < 1e-6, "ratio kept: {kd}");
+    assert!((kd - Vec3A::new(0.75, 1.0 / 12.0, 1.0 / 12.0)).abs().max_element() < 1e-6, "ratio kept: {kd}");
     assert!((p_glossy - 0.7 / 1.8).abs() < 1e-6, "{p_glossy}");
-    assert_eq!(Bsdf::mirror(Vec3::new(1.25, 0.5, -1.0)), Bsdf::Mirror { reflectance: Vec3::new(1.0, 0.4, 0.0) });
-    assert_eq!(Bsdf::lambertian(Vec3::splat(2.0)), Bsdf::Lambertian { albedo: Vec3::ONE });
-    let Bsdf::DiffuseMirror { kd, ks, p_specular } = Bsdf::diffuse_mirror(Vec3::splat(0.6), Vec3::splat(0.2)) else {
+    assert_eq!(Bsdf::mirror(Vec3A::new(1.25, 0.5, -1.0)), Bsdf::Mirror { reflectance: Vec3A::new(1.0, 0.4, 0.0) });
+    assert_eq!(Bsdf::lambertian(Vec3A::splat(2.0)), Bsdf::Lambertian { albedo: Vec3A::ONE });
+    let Bsdf::DiffuseMirror { kd, ks, p_specular } = Bsdf::diffuse_mirror(Vec3A::splat(0.6), Vec3A::splat(0.2)) else {
         panic!("not DiffuseMirror")
     };
-    assert_eq!((kd, ks), (Vec3::splat(0.6), Vec3::splat(0.2)), "within budget: unchanged");
+    assert_eq!((kd, ks), (Vec3A::splat(0.6), Vec3A::splat(0.2)), "within budget: unchanged");
     assert!((p_specular - 0.25).abs() < 1e-6);
     // The simplest variant is chosen, so the flags (and the integrator's light sampling) match.
-    assert_eq!(Bsdf::phong(Vec3::splat(0.5), Vec3::ZERO, 10.0), Bsdf::Lambertian { albedo: Vec3::splat(0.5) });
-    assert_eq!(Bsdf::diffuse_mirror(Vec3::ZERO, Vec3::ONE), Bsdf::Mirror { reflectance: Vec3::ONE });
-    assert_eq!(Bsdf::diffuse_mirror(Vec3::splat(0.5), Vec3::ZERO), Bsdf::Lambertian { albedo: Vec3::splat(0.5) });
+    assert_eq!(Bsdf::phong(Vec3A::splat(0.5), Vec3A::ZERO, 10.0), Bsdf::Lambertian { albedo: Vec3A::splat(0.5) });
+    assert_eq!(Bsdf::diffuse_mirror(Vec3A::ZERO, Vec3A::ONE), Bsdf::Mirror { reflectance: Vec3A::ONE });
+    assert_eq!(Bsdf::diffuse_mirror(Vec3A::splat(0.5), Vec3A::ZERO), Bsdf::Lambertian { albedo: Vec3A::splat(0.5) });
 }
 
 #[test]
 fn lobe_flags() {
     let cases = [
-        (Bsdf::lambertian(Vec3::ONE), DIFFUSE_REFLECTION, true),
-        (Bsdf::phong(Vec3::ZERO, Vec3::ONE, 10.0), GLOSSY_REFLECTION, true),
-        (Bsdf::phong(Vec3::splat(0.5), Vec3::splat(0.5), 10.0), GLOSSY_REFLECTION.union(Lobes::DIFFUSE), true),
-        (Bsdf::mirror(Vec3::ONE), SPECULAR_REFLECTION, false),
-        (Bsdf::diffuse_mirror(Vec3::splat(0.5), Vec3::splat(0.5)), SPECULAR_REFLECTION.union(Lobes::DIFFUSE), true),
+        (Bsdf::lambertian(Vec3A::ONE), DIFFUSE_REFLECTION, true),
+        (Bsdf::phong(Vec3A::ZERO, Vec3A::ONE, 10.0), GLOSSY_REFLECTION, true),
+        (Bsdf::phong(Vec3A::splat(0.5), Vec3A::splat(0.5), 10.0), GLOSSY_REFLECTION.union(Lobes::DIFFUSE), true),
+        (Bsdf::mirror(Vec3A::ONE), SPECULAR_REFLECTION, false),
+        (Bsdf::diffuse_mirror(Vec3A::splat(0.5), Vec3A::splat(0.5)), SPECULAR_REFLECTION.union(Lobes::DIFFUSE), true),
         (Bsdf::dielectric(1.5), SPECULAR_REFLECTION.union(Lobes::TRANSMISSION), false),
     ];
     for (bsdf, lobes, smooth) in cases {
@@ -335,7 +335,7 @@ fn lobe_flags() {
 
 #[test]
 fn mirror_reflects_exactly_ks() {
-    for ks in [Vec3::ONE, Vec3::new(0.9, 0.5, 0.1)] {
+    for ks in [Vec3A::ONE, Vec3A::new(0.9, 0.5, 0.1)] {
         let bsdf = Bsdf::mirror(ks);
         for theta in [0.0, 30.0, 60.0, 89.0, 89.999] {
             for back in [false, true] {
@@ -344,7 +344,7 @@ fn mirror_reflects_exactly_ks() {
                     let s = bsdf.sample(wo, u_lobe, [0.3, 0.6]).unwrap();
                     assert_eq!(s.value / s.pdf.value(), ks);
                     assert_eq!(s.pdf, Pdf::Discrete(1.0));
-                    assert_eq!(s.wi, Vec3::new(-wo.x, -wo.y, wo.z));
+                    assert_eq!(s.wi, Vec3A::new(-wo.x, -wo.y, wo.z));
                     assert_eq!(s.lobes, SPECULAR_REFLECTION);
                 }
             }
@@ -356,7 +356,7 @@ fn mirror_reflects_exactly_ks() {
 /// ks / P_s, with no density; the diffuse part carries (1 − P_s).
 #[test]
 fn diffuse_mirror_weights_each_part_by_its_selection_probability() {
-    let (kd, ks) = (Vec3::new(0.6, 0.2, 0.1), Vec3::splat(0.3));
+    let (kd, ks) = (Vec3A::new(0.6, 0.2, 0.1), Vec3A::splat(0.3));
     let bsdf = Bsdf::diffuse_mirror(kd, ks);
     let p_s = share(kd, ks);
     let wo = wo_at(30.0, false);
@@ -385,13 +385,13 @@ fn diffuse_mirror_weights_each_part_by_its_selection_probability() {
 #[test]
 fn delta_only_bsdfs_have_no_smooth_part() {
     let mut rng = Pcg32::new(13);
-    for bsdf in [Bsdf::mirror(Vec3::ONE), Bsdf::dielectric(1.5), Bsdf::dielectric(1.0)] {
+    for bsdf in [Bsdf::mirror(Vec3A::ONE), Bsdf::dielectric(1.5), Bsdf::dielectric(1.0)] {
         for _ in 0..1_000 {
             let wo = crate::sampling::square_to_uniform_sphere(rng.next_2d());
             let s = bsdf.sample(wo, rng.next_f32(), rng.next_2d()).unwrap();
             assert!(s.pdf.is_delta(), "{bsdf:?}: {s:?}");
             for wi in [s.wi, reflect(wo), -wo, crate::sampling::square_to_uniform_sphere(rng.next_2d())] {
-                assert_eq!(bsdf.eval(wo, wi), Vec3::ZERO, "{bsdf:?}");
+                assert_eq!(bsdf.eval(wo, wi), Vec3A::ZERO, "{bsdf:?}");
                 assert_eq!(bsdf.pdf(wo, wi), 0.0, "{bsdf:?}");
             }
         }
@@ -439,7 +439,7 @@ fn glass_reflectance_plus_transmittance_is_one() {
                 let Some((r, t, cos2)) = fresnel_reference(wo.z.abs() as f64, n1, n2) else {
                     // Total internal reflection: whatever u_lobe, all is reflected.
                     assert_eq!(refracted.pdf, Pdf::Discrete(1.0), "{at}");
-                    assert_eq!(refracted.value, Vec3::ONE, "{at}");
+                    assert_eq!(refracted.value, Vec3A::ONE, "{at}");
                     assert_eq!(refracted.wi, reflect(wo), "{at}");
                     continue;
                 };
@@ -447,7 +447,7 @@ fn glass_reflectance_plus_transmittance_is_one() {
                 let f = reflected.pdf.value();
                 assert!((f as f64 - r).abs() < 1e-5, "{at}: F {f} vs reference {r}");
                 assert_eq!(reflected.lobes, SPECULAR_REFLECTION, "{at}");
-                assert_eq!(reflected.value, Vec3::splat(f), "{at}");
+                assert_eq!(reflected.value, Vec3A::splat(f), "{at}");
                 assert_eq!(reflected.wi, reflect(wo), "{at}");
 
                 assert_eq!(refracted.lobes, SPECULAR_TRANSMISSION, "{at}");
@@ -455,7 +455,7 @@ fn glass_reflectance_plus_transmittance_is_one() {
                 let scale = (n1 / n2).powi(2) as f32;
                 let unscaled = refracted.value.x / scale;
                 assert!((f + unscaled - 1.0).abs() < 1e-6, "{at}: R {f} + T {unscaled}");
-                assert!((refracted.value / refracted.pdf.value() - Vec3::splat(scale)).abs().max_element() < 1e-6 * scale, "{at}");
+                assert!((refracted.value / refracted.pdf.value() - Vec3A::splat(scale)).abs().max_element() < 1e-6 * scale, "{at}");
                 let wi = refracted.wi;
                 assert!((wi.length() - 1.0).abs() < 1e-6, "{at}: |wi| = {}", wi.length());
                 assert!(wi.z * wo.z < 0.0, "{at}: {wi} does not cross");
@@ -497,7 +497,7 @@ fn glass_round_trip_is_reciprocal() {
         assert!((leave.wi - wo).length() < 1e-5, "θ={theta}: {} vs {wo}", leave.wi);
         assert!((enter.pdf.value() - leave.pdf.value()).abs() < 1e-5, "θ={theta}: {enter:?} {leave:?}");
         let weights = (enter.value / enter.pdf.value()) * (leave.value / leave.pdf.value());
-        assert!((weights - Vec3::ONE).abs().max_element() < 1e-5, "θ={theta}: {weights}");
+        assert!((weights - Vec3A::ONE).abs().max_element() < 1e-5, "θ={theta}: {weights}");
     }
 }
 
@@ -509,7 +509,7 @@ fn glass_total_internal_reflection_reflects_everything() {
         let wo = wo_at(theta, true);
         for k in 0..1000 {
             let s = Bsdf::dielectric(eta).sample(wo, k as f32 / 1000.0, [0.5; 2]).unwrap();
-            assert_eq!((s.value, s.pdf, s.wi, s.lobes), (Vec3::ONE, Pdf::Discrete(1.0), reflect(wo), SPECULAR_REFLECTION), "θ={theta}");
+            assert_eq!((s.value, s.pdf, s.wi, s.lobes), (Vec3A::ONE, Pdf::Discrete(1.0), reflect(wo), SPECULAR_REFLECTION), "θ={theta}");
         }
     }
     // Just inside the critical angle, some light still gets out.
@@ -525,7 +525,7 @@ fn index_matched_glass_is_a_pass_through() {
             let wo = wo_at(theta, back);
             for u_lobe in [0.0, 0.5, U_LAST] {
                 let s = bsdf.sample(wo, u_lobe, [0.5; 2]).unwrap();
-                assert_eq!((s.wi, s.value, s.pdf, s.lobes), (-wo, Vec3::ONE, Pdf::Discrete(1.0), SPECULAR_TRANSMISSION));
+                assert_eq!((s.wi, s.value, s.pdf, s.lobes), (-wo, Vec3A::ONE, Pdf::Discrete(1.0), SPECULAR_TRANSMISSION));
             }
         }
     }
@@ -540,7 +540,7 @@ fn grazing_directions_are_finite() {
     let mut rng = Pcg32::new(14);
     for bsdf in bsdfs {
         for z in [0.0f32, 1e-30, 1e-12, 1e-7, -1e-30, -1e-12, -1e-7] {
-            let wo = Vec3::new((1.0 - z * z).sqrt(), 0.0, z);
+            let wo = Vec3A::new((1.0 - z * z).sqrt(), 0.0, z);
             for _ in 0..2_000 {
                 let Some(s) = bsdf.sample(wo, rng.next_f32(), rng.next_2d()) else { continue };
                 assert!(z != 0.0, "{bsdf:?}: a sample in the tangent plane");

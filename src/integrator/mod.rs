@@ -7,7 +7,7 @@ use crate::accel::Backend;
 use crate::camera::Camera;
 use crate::film::Film;
 use crate::scene::Scene;
-use glam::{DVec3, Vec3};
+use glam::{DVec3, Vec3A};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
@@ -105,14 +105,14 @@ pub fn render(
     let mut film = Film {
         width: w,
         height: h,
-        mean: vec![Vec3::ZERO; (w * h) as usize],
-        variance_of_mean: vec![Vec3::ZERO; (w * h) as usize],
+        mean: vec![Vec3A::ZERO; (w * h) as usize],
+        variance_of_mean: vec![Vec3A::ZERO; (w * h) as usize],
     };
     for (index, sums) in results.into_iter().flatten() {
         let mean = sums.sum / n;
         let variance = if n > 1.0 { ((sums.sum_sq - n * mean * mean) / (n - 1.0)).max(DVec3::ZERO) } else { DVec3::ZERO };
-        film.mean[index as usize] = mean.as_vec3();
-        film.variance_of_mean[index as usize] = (variance / n).as_vec3();
+        film.mean[index as usize] = mean.as_vec3().into();
+        film.variance_of_mean[index as usize] = (variance / n).as_vec3().into();
     }
     let stats = RenderStats {
         seconds: start.elapsed().as_secs_f64(),

@@ -7,7 +7,7 @@ use crate::camera::Camera;
 use crate::geometry::Frame;
 use crate::sampling::{balance_weight, Pdf, Rng};
 use crate::scene::Scene;
-use glam::Vec3;
+use glam::Vec3A;
 use std::ops::Range;
 
 /// Random dimensions: 2 for the pixel jitter, then a fixed block per scattering vertex.
@@ -27,12 +27,12 @@ const MAX_ROULETTE_SURVIVAL: f32 = 0.95;
 
 struct PathState {
     rng: Rng,
-    throughput: Vec3,
-    radiance: Vec3,
+    throughput: Vec3A,
+    radiance: Vec3A,
     /// Density of the BSDF sample that made the current ray, for MIS at its hit.
     bsdf_pdf: Pdf,
     /// The vertex the current ray left, for the light density of what it hits.
-    origin: Vec3,
+    origin: Vec3A,
 }
 
 pub struct Wavefront<'a> {
@@ -49,7 +49,7 @@ pub struct Wavefront<'a> {
     next_rays: Vec<Ray>,
     shadow_rays: Vec<Ray>,
     shadow_paths: Vec<u32>,
-    shadow_values: Vec<Vec3>,
+    shadow_values: Vec<Vec3A>,
     occluded: Vec<bool>,
     /// Rays traced so far, for the throughput report.
     pub rays_traced: u64,
@@ -77,7 +77,7 @@ impl<'a> Wavefront<'a> {
     }
 
     /// Traces samples `samples` of every pixel; returns radiance per path, sample-major.
-    pub fn run(&mut self, pixels: &[(u32, u32)], samples: Range<u32>) -> Vec<Vec3> {
+    pub fn run(&mut self, pixels: &[(u32, u32)], samples: Range<u32>) -> Vec<Vec3A> {
         let seed = self.settings.seed;
         self.paths.clear();
         self.rays.clear();
@@ -88,10 +88,10 @@ impl<'a> Wavefront<'a> {
                 self.rays.push(self.camera.ray(x, y, rng.get2(0)));
                 self.paths.push(PathState {
                     rng,
-                    throughput: Vec3::ONE,
-                    radiance: Vec3::ZERO,
+                    throughput: Vec3A::ONE,
+                    radiance: Vec3A::ZERO,
                     bsdf_pdf: Pdf::Discrete(1.0),
-                    origin: Vec3::ZERO,
+                    origin: Vec3A::ZERO,
                 });
             }
         }
@@ -145,14 +145,14 @@ impl<'a> Wavefront<'a> {
             let state = &mut paths[path as usize];
             if !hit.is_hit() {
                 let le = lights.environment_radiance();
-                if le != Vec3::ZERO {
+                if le != Vec3A::ZERO {
                     let weight = bsdf_weight(strategy, state.bsdf_pdf, || lights.pdf_environment());
                     state.radiance += state.throughput * le * weight;
                 }
                 continue;
             }
             let le = lights.emitted(hit.prim, ray.dir);
-            if le != Vec3::ZERO {
+            if le != Vec3A::ZERO {
                 let p_light = || lights.pdf_triangle(hit.prim, state.origin, ray.org + hit.t * ray.dir, ray.dir);
                 let weight = bsdf_weight(strategy, state.bsdf_pdf, p_light);
                 state.radiance += state.throughput * le * weight;
@@ -190,7 +190,7 @@ impl<'a> Wavefront<'a> {
                         let f = bsdf.eval(wo, wi);
                         let weight = light_weight(strategy, ls.pdf, || bsdf.pdf(wo, wi));
                         let value = state.throughput * f * ls.radiance * (weight / ls.pdf.value());
-                        if value != Vec3::ZERO {
+                        if value != Vec3A::ZERO {
                             let org = origins.towards(ls.wi);
                             shadow_rays.push(match ls.target {
                                 Some(end) => Ray { org, tmin: 0.0, dir: end - org, tmax: SHADOW_END },

@@ -87,7 +87,7 @@ pub struct DirLight {
 impl SpotLight {
     /// `None` unless the axis is well defined and the angles lie in (0, 180) with delta ≤ angle.
     pub fn validated(self) -> Option<SpotLight> {
-        let axis_ok = (glam::Vec3::from(self.look_at) - glam::Vec3::from(self.position)).length() > 0.0;
+        let axis_ok = (glam::Vec3A::from(self.look_at) - glam::Vec3A::from(self.position)).length() > 0.0;
         let angles_ok = self.cone_angle > 0.0 && self.cone_angle < 180.0 && (0.0..=self.cone_angle).contains(&self.cone_delta);
         (axis_ok && angles_ok && all_finite(&[self.position, self.look_at, self.intensity]) && self.intensity.iter().all(|&i| i >= 0.0))
             .then_some(self)
@@ -97,7 +97,7 @@ impl SpotLight {
 impl DirLight {
     /// `None` unless the direction is non-zero and the irradiance non-negative.
     pub fn validated(self) -> Option<DirLight> {
-        let ok = glam::Vec3::from(self.direction).length() > 0.0
+        let ok = glam::Vec3A::from(self.direction).length() > 0.0
             && all_finite(&[self.direction, self.irradiance])
             && self.irradiance.iter().all(|&e| e >= 0.0);
         ok.then_some(self)

@@ -4,7 +4,7 @@ use super::file::SceneFile;
 use super::mtl;
 use crate::error::Error;
 use crate::material::ImageTexture;
-use glam::{Vec2, Vec3};
+use glam::{Vec2, Vec3A};
 use std::cell::RefCell;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -21,9 +21,9 @@ pub struct MaterialDesc {
 #[derive(Debug, Clone)]
 pub struct SceneDesc {
     pub obj_path: PathBuf,
-    pub positions: Vec<Vec3>,
+    pub positions: Vec<Vec3A>,
     /// Per-vertex shading normals, only when the OBJ has `vn` (zero where a mesh lacks them).
-    pub normals: Option<Vec<Vec3>>,
+    pub normals: Option<Vec<Vec3A>>,
     /// Per-vertex texture coordinates, only when a material has a texture.
     pub uvs: Option<Vec<Vec2>>,
     pub triangles: Vec<[u32; 3]>,
@@ -101,12 +101,12 @@ fn load_obj(obj_path: &Path, file: SceneFile) -> Result<SceneDesc, Error> {
         let mesh = &model.mesh;
         let base = desc.positions.len() as u32;
         let count = mesh.positions.len() / 3;
-        desc.positions.extend(mesh.positions.chunks_exact(3).map(|p| Vec3::new(p[0], p[1], p[2])));
+        desc.positions.extend(mesh.positions.chunks_exact(3).map(|p| Vec3A::new(p[0], p[1], p[2])));
         if let Some(normals) = &mut desc.normals {
             if mesh.normals.len() == mesh.positions.len() {
-                normals.extend(mesh.normals.chunks_exact(3).map(|n| Vec3::new(n[0], n[1], n[2])));
+                normals.extend(mesh.normals.chunks_exact(3).map(|n| Vec3A::new(n[0], n[1], n[2])));
             } else {
-                normals.extend(std::iter::repeat_n(Vec3::ZERO, count));
+                normals.extend(std::iter::repeat_n(Vec3A::ZERO, count));
             }
         }
         if let Some(uvs) = &mut desc.uvs {
@@ -122,7 +122,7 @@ fn load_obj(obj_path: &Path, file: SceneFile) -> Result<SceneDesc, Error> {
             desc.triangle_material.push(material);
         }
     }
-    let finite3 = |v: &[Vec3]| v.iter().all(|p| p.is_finite());
+    let finite3 = |v: &[Vec3A]| v.iter().all(|p| p.is_finite());
     let finite_uv = desc.uvs.as_ref().is_none_or(|u| u.iter().all(|t| t.is_finite()));
     if !finite3(&desc.positions) || !desc.normals.as_deref().is_none_or(finite3) || !finite_uv {
         return Err(non_finite_error(obj_path, &text));

@@ -12,20 +12,20 @@ use crate::accel::{Hit, Mesh};
 use crate::geometry::ErrPoint;
 use crate::light::{Light, LightCollection, LightSelect};
 use crate::material::Material;
-use glam::{Vec2, Vec3};
+use glam::{Vec2, Vec3A};
 
 pub struct Scene {
-    pub positions: Vec<Vec3>,
+    pub positions: Vec<Vec3A>,
     pub triangles: Vec<[u32; 3]>,
     /// Unit geometric normal per triangle, from its winding: precomputed because every hit
     /// needs one.
-    face_normals: Vec<Vec3>,
-    normals: Option<Vec<Vec3>>,
+    face_normals: Vec<Vec3A>,
+    normals: Option<Vec<Vec3A>>,
     uvs: Option<Vec<Vec2>>,
     triangle_material: Vec<u32>,
     pub materials: Vec<Material>,
     pub lights: LightCollection,
-    pub bounds: (Vec3, Vec3),
+    pub bounds: (Vec3A, Vec3A),
     /// Zero-area or non-finite-area triangles left out.
     pub skipped_triangles: usize,
     /// True when the scene had no emitter and a white environment was added.
@@ -37,9 +37,9 @@ pub struct Scene {
 pub struct Interaction {
     pub p: ErrPoint,
     /// Unit geometric normal of the triangle's winding (front side).
-    pub ng: Vec3,
+    pub ng: Vec3A,
     /// Unit shading normal, on the same side as `ng`.
-    pub ns: Vec3,
+    pub ns: Vec3A,
     pub uv: Vec2,
     pub material: u32,
 }
@@ -50,7 +50,7 @@ pub struct ExtraLights {
     pub point_lights: Vec<PointLight>,
     pub spot_lights: Vec<SpotLight>,
     pub dir_lights: Vec<DirLight>,
-    pub environment: Option<Vec3>,
+    pub environment: Option<Vec3A>,
 }
 
 impl Scene {
@@ -62,7 +62,7 @@ impl Scene {
         let mut face_normals = Vec::with_capacity(desc.triangles.len());
         let mut triangle_material = Vec::with_capacity(desc.triangles.len());
         let mut lights = Vec::new();
-        let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+        let (mut lo, mut hi) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
         for (tri, &material) in desc.triangles.iter().zip(&desc.triangle_material) {
             let p = tri.map(|i| desc.positions[i as usize]);
             let cross = (p[1] - p[0]).cross(p[2] - p[0]);
@@ -84,7 +84,7 @@ impl Scene {
         }
         let skipped_triangles = desc.triangles.len() - triangles.len();
         if triangles.is_empty() {
-            (lo, hi) = (Vec3::ZERO, Vec3::ZERO);
+            (lo, hi) = (Vec3A::ZERO, Vec3A::ZERO);
         }
         let radius = 0.5 * (hi - lo).length();
         lights.extend(extra.point_lights.iter().map(|l| Light::Point {
@@ -93,17 +93,17 @@ impl Scene {
         }));
         lights.extend(extra.spot_lights.iter().map(|l| Light::Spot {
             position: l.position.into(),
-            axis: (Vec3::from(l.look_at) - Vec3::from(l.position)).normalize(),
+            axis: (Vec3A::from(l.look_at) - Vec3A::from(l.position)).normalize(),
             intensity: l.intensity.into(),
             cos_falloff_start: (l.cone_angle - l.cone_delta).to_radians().cos(),
             cos_cutoff: l.cone_angle.to_radians().cos(),
         }));
         lights.extend(extra.dir_lights.iter().map(|l| Light::Directional {
-            direction: Vec3::from(l.direction).normalize(),
+            direction: Vec3A::from(l.direction).normalize(),
             irradiance: l.irradiance.into(),
         }));
         let default_environment = lights.is_empty() && extra.environment.is_none();
-        let environment = if default_environment { Some(Vec3::ONE) } else { extra.environment };
+        let environment = if default_environment { Some(Vec3A::ONE) } else { extra.environment };
         if let Some(radiance) = environment {
             lights.push(Light::Environment { radiance });
         }

@@ -6,7 +6,7 @@ use fastpt::accel::{self, BackendKind, BuildOptions};
 use fastpt::cli::{prepare, Cli};
 use fastpt::film::Film;
 use fastpt::integrator::{render, RenderStats};
-use glam::Vec3;
+use glam::Vec3A;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
@@ -51,15 +51,15 @@ pub fn temp_dir(name: &str) -> PathBuf {
 }
 
 /// An icosphere: the icosahedron with each face split `levels` times, vertices on the sphere.
-pub fn icosphere(levels: u32, radius: f32, centre: Vec3) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+pub fn icosphere(levels: u32, radius: f32, centre: Vec3A) -> (Vec<Vec3A>, Vec<[u32; 3]>) {
     let t = (1.0 + 5f32.sqrt()) / 2.0;
-    let mut positions: Vec<Vec3> = [
+    let mut positions: Vec<Vec3A> = [
         (-1.0, t, 0.0), (1.0, t, 0.0), (-1.0, -t, 0.0), (1.0, -t, 0.0),
         (0.0, -1.0, t), (0.0, 1.0, t), (0.0, -1.0, -t), (0.0, 1.0, -t),
         (t, 0.0, -1.0), (t, 0.0, 1.0), (-t, 0.0, -1.0), (-t, 0.0, 1.0),
     ]
     .iter()
-    .map(|&(x, y, z)| Vec3::new(x, y, z).normalize())
+    .map(|&(x, y, z)| Vec3A::new(x, y, z).normalize())
     .collect();
     let mut faces: Vec<[u32; 3]> = vec![
         [0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2],
@@ -68,7 +68,7 @@ pub fn icosphere(levels: u32, radius: f32, centre: Vec3) -> (Vec<Vec3>, Vec<[u32
     ];
     for _ in 0..levels {
         let mut midpoints: HashMap<(u32, u32), u32> = HashMap::new();
-        let mut midpoint = |a: u32, b: u32, positions: &mut Vec<Vec3>| {
+        let mut midpoint = |a: u32, b: u32, positions: &mut Vec<Vec3A>| {
             *midpoints.entry((a.min(b), a.max(b))).or_insert_with(|| {
                 positions.push((positions[a as usize] + positions[b as usize]).normalize());
                 positions.len() as u32 - 1

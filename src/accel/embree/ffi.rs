@@ -7,7 +7,7 @@
 
 use crate::error::Error;
 use embree4_sys as sys;
-use glam::Vec3;
+use glam::Vec3A;
 use std::ffi::{c_char, c_void, CStr};
 use std::ptr;
 use std::sync::Mutex;
@@ -267,7 +267,7 @@ unsafe impl Sync for Scene {}
 impl Scene {
     pub fn new(
         device: Device,
-        positions: &[Vec3],
+        positions: &[Vec3A],
         indices: &[[u32; 3]],
         quality: sys::RTCBuildQuality,
         flags: sys::RTCSceneFlags,
@@ -295,7 +295,7 @@ impl Scene {
 
     fn attach_triangles(
         &self,
-        positions: &[Vec3],
+        positions: &[Vec3A],
         indices: &[[u32; 3]],
         quality: sys::RTCBuildQuality,
     ) -> Result<(), Error> {
@@ -306,8 +306,9 @@ impl Scene {
             device.check("creating the triangle geometry")?;
             return Err(Error::msg("embree: rtcNewGeometry returned null"));
         }
-        // FLOAT3 is three packed f32s, as glam's `#[repr(C)]` Vec3 is.
-        const { assert!(size_of::<Vec3>() == 12) };
+        // FLOAT3 items are read as three f32s at the buffer's stride: glam's Vec3A is those
+        // three and a padding lane, 16 bytes (the stride Embree recommends).
+        const { assert!(size_of::<Vec3A>() == 16) };
         // SAFETY: `geometry` is live until the release below. Each buffer Embree allocates holds
         // `len` items of `size_of::<T>()` bytes (16-byte aligned, with Embree's tail padding), so
         // the slice written is exactly that allocation.
