@@ -4,7 +4,7 @@
 
 use super::triangle::WatertightRay;
 use super::{Backend, BuildOptions, Coherence, Hit, Mesh, Quality, Ray};
-use glam::{UVec2, Vec3A};
+use glam::{UVec2, Vec3, Vec3A};
 use obvhs::cwbvh::node::{extract_byte64, CwBvhNode};
 use obvhs::cwbvh::CwBvh;
 use obvhs::faststack::FastStack;
@@ -16,7 +16,7 @@ pub struct BvhBackend {
     bvh: CwBvh,
     /// Triangles in BVH slot order: reading them through `primitive_indices` cost a third of
     /// the throughput (see shared/notes/obvhs.md).
-    tris: Vec<[Vec3A; 3]>,
+    tris: Vec<[Vec3; 3]>,
     /// Slot → scene triangle id.
     prim_ids: Vec<u32>,
     /// Traversal stack capacity: one entry per tree level is enough.
@@ -63,7 +63,7 @@ impl BvhBackend {
             return Hit::MISS;
         }
         // One dispatch per ray on the dominant axis, so the triangle tests index statically.
-        let wt = WatertightRay::new(ray.org, ray.dir);
+        let wt = WatertightRay::new(ray.org.into(), ray.dir.into());
         match wt.dominant_axis() {
             0 => self.trace_axes::<1, 2, 0, ANY_HIT>(ray, &wt, stack),
             1 => self.trace_axes::<2, 0, 1, ANY_HIT>(ray, &wt, stack),
@@ -80,7 +80,7 @@ impl BvhBackend {
     ) -> Hit {
         let mut best = Hit::MISS;
         let mut node_ray = NodeRay::new(ray);
-        let mut state = Traversal::new(&self.bvh, ray.dir, stack);
+        let mut state = Traversal::new(&self.bvh, ray.dir.into(), stack);
         let mut node: &CwBvhNode;
         'traversal: {
             obvhs::traverse!(self.bvh, node, state, node_ray.intersect(node, state.oct_inv4), {
@@ -148,7 +148,7 @@ struct Traversal<'s> {
 
 impl<'s> Traversal<'s> {
     #[inline]
-    fn new(bvh: &CwBvh, dir: Vec3A, stack: &'s mut Vec<UVec2>) -> Self {
+    fn new(bvh: &CwBvh, dir: Vec3, stack: &'s mut Vec<UVec2>) -> Self {
         stack.clear();
         let fresh = bvh.new_traversal(dir.into());
         Traversal {

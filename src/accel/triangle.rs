@@ -2,12 +2,12 @@
 //! Rays through a shared edge or vertex hit at least one of the triangles sharing it.
 
 use crate::geometry::gamma;
-use glam::Vec3A;
+use glam::Vec3;
 
 /// Per-ray set-up, shared by every triangle the ray is tested against.
 #[derive(Clone, Copy, Debug)]
 pub struct WatertightRay {
-    org: Vec3A,
+    org: Vec3,
     /// Axis permutation that makes the largest direction component z.
     kx: usize,
     ky: usize,
@@ -20,7 +20,7 @@ pub struct WatertightRay {
 
 impl WatertightRay {
     #[inline]
-    pub fn new(org: Vec3A, dir: Vec3A) -> WatertightRay {
+    pub fn new(org: Vec3, dir: Vec3) -> WatertightRay {
         let a = dir.abs();
         let kz = if a.x > a.y { if a.x > a.z { 0 } else { 2 } } else if a.y > a.z { 1 } else { 2 };
         let kx = if kz == 2 { 0 } else { kz + 1 };
@@ -31,7 +31,7 @@ impl WatertightRay {
 
     /// `(t, u, v)` of a hit with `tmin < t < tmax`, barycentrics as Embree (`u` weights p1).
     #[inline(always)]
-    pub fn intersect(&self, p0: Vec3A, p1: Vec3A, p2: Vec3A, tmin: f32, tmax: f32) -> Option<(f32, f32, f32)> {
+    pub fn intersect(&self, p0: Vec3, p1: Vec3, p2: Vec3, tmin: f32, tmax: f32) -> Option<(f32, f32, f32)> {
         match self.kz {
             0 => self.intersect_axes::<1, 2, 0>(p0, p1, p2, tmin, tmax),
             1 => self.intersect_axes::<2, 0, 1>(p0, p1, p2, tmin, tmax),
@@ -51,9 +51,9 @@ impl WatertightRay {
     #[inline(always)]
     pub fn intersect_axes<const KX: usize, const KY: usize, const KZ: usize>(
         &self,
-        p0: Vec3A,
-        p1: Vec3A,
-        p2: Vec3A,
+        p0: Vec3,
+        p1: Vec3,
+        p2: Vec3,
         tmin: f32,
         tmax: f32,
     ) -> Option<(f32, f32, f32)> {
@@ -118,26 +118,26 @@ mod tests {
 
     #[test]
     fn hits_inside_and_reports_embree_barycentrics() {
-        let (p0, p1, p2) = (Vec3A::ZERO, Vec3A::X, Vec3A::Y);
-        let ray = WatertightRay::new(Vec3A::new(0.2, 0.3, 1.0), -Vec3A::Z);
+        let (p0, p1, p2) = (Vec3::ZERO, Vec3::X, Vec3::Y);
+        let ray = WatertightRay::new(Vec3::new(0.2, 0.3, 1.0), -Vec3::Z);
         let (t, u, v) = ray.intersect(p0, p1, p2, 0.0, f32::INFINITY).unwrap();
         assert!((t - 1.0).abs() < 1e-6 && (u - 0.2).abs() < 1e-6 && (v - 0.3).abs() < 1e-6);
         // Both windings hit: the test is two-sided.
         assert!(ray.intersect(p0, p2, p1, 0.0, f32::INFINITY).is_some());
         assert!(ray.intersect(p0, p1, p2, 0.0, 0.999).is_none(), "tmax is exclusive of the hit");
         assert!(ray.intersect(p0, p1, p2, 1.001, 5.0).is_none(), "tmin is honoured");
-        let miss = WatertightRay::new(Vec3A::new(0.8, 0.8, 1.0), -Vec3A::Z);
+        let miss = WatertightRay::new(Vec3::new(0.8, 0.8, 1.0), -Vec3::Z);
         assert!(miss.intersect(p0, p1, p2, 0.0, f32::INFINITY).is_none());
     }
 
     #[test]
     fn a_ray_through_a_shared_edge_hits_exactly_one_side_or_both() {
         // Two triangles sharing the diagonal of the unit square; rays along the diagonal.
-        let (a, b, c, d) = (Vec3A::ZERO, Vec3A::X, Vec3A::new(1.0, 1.0, 0.0), Vec3A::Y);
+        let (a, b, c, d) = (Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::Y);
         for i in 1..998 {
             // Every ray meets the plane exactly on the shared diagonal x = y.
             let s = i as f32 / 1000.0;
-            let ray = WatertightRay::new(Vec3A::new(s, s, 1.0), Vec3A::new(1e-3, 1e-3, -1.0).normalize());
+            let ray = WatertightRay::new(Vec3::new(s, s, 1.0), Vec3::new(1e-3, 1e-3, -1.0).normalize());
             let h1 = ray.intersect(a, b, c, 0.0, f32::INFINITY).is_some();
             let h2 = ray.intersect(a, c, d, 0.0, f32::INFINITY).is_some();
             assert!(h1 || h2, "ray {i} escaped through the shared edge");
