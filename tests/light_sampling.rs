@@ -52,11 +52,11 @@ fn is_delta(light: &Light) -> bool {
 /// The solid-angle density of light sampling in direction `w` from `x`: every triangle the
 /// direction passes through contributes (none overlap here), plus the environment.
 fn density(lc: &LightCollection, x: Vec3A, w: Vec3A) -> f64 {
-    let ray = WatertightRay::new(x, w);
+    let ray = WatertightRay::new(x.into(), w.into());
     let mut pdf = lc.pdf_environment() as f64;
     for light in lc.lights() {
         if let Light::Triangle { tri, p, .. } = light {
-            if let Some((t, _, _)) = ray.intersect(p[0], p[1], p[2], 0.0, f32::INFINITY) {
+            if let Some((t, _, _)) = ray.intersect(p[0].into(), p[1].into(), p[2].into(), 0.0, f32::INFINITY) {
                 pdf += lc.pdf_triangle(*tri, x, x + t * w, w) as f64;
             }
         }
