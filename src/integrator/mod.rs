@@ -140,16 +140,17 @@ fn render_tile(scene: &Scene, camera: &Camera, backend: &dyn Backend, settings: 
         let count = per_pass.min(settings.spp - first);
         let radiance = wave.run(&pixels, first..first + count);
         // Paths are sample-major, so each pixel adds its samples in increasing order.
-        for (k, l) in radiance.iter().enumerate() {
-            let l = if l.is_finite() {
-                l.as_dvec3()
-            } else {
-                non_finite += 1;
-                DVec3::ZERO
-            };
-            let s = &mut sums[k % pixels.len()];
-            s.sum += l;
-            s.sum_sq += l * l;
+        for one_sample in radiance.chunks(pixels.len()) {
+            for (s, l) in sums.iter_mut().zip(one_sample) {
+                let l = if l.is_finite() {
+                    l.as_dvec3()
+                } else {
+                    non_finite += 1;
+                    DVec3::ZERO
+                };
+                s.sum += l;
+                s.sum_sq += l * l;
+            }
         }
         first += count;
     }
