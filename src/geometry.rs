@@ -1,6 +1,6 @@
 //! Floating-point-robust geometry: error bounds, ray-origin offsets and shading frames.
 
-use glam::Vec3A;
+use glam::{Mat3A, Vec3A};
 
 /// pbrt's γ(n) = nε/(1-nε) with ε = 2⁻²⁴, a bound on the relative error of n roundings.
 #[inline]
@@ -62,12 +62,14 @@ impl Origins {
     }
 }
 
-/// An orthonormal frame with `n` as its z axis.
+/// An orthonormal frame with `n` as its z axis, kept as the two rotations between world and
+/// local coordinates so that either way is three broadcast multiply-adds.
 #[derive(Clone, Copy, Debug)]
 pub struct Frame {
-    pub s: Vec3A,
-    pub t: Vec3A,
-    pub n: Vec3A,
+    /// Columns s, t, n.
+    local_to_world: Mat3A,
+    /// Rows s, t, n.
+    world_to_local: Mat3A,
 }
 
 impl Frame {
@@ -79,17 +81,18 @@ impl Frame {
         let b = n.x * n.y * a;
         let s = Vec3A::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x);
         let t = Vec3A::new(b, sign + n.y * n.y * a, -n.y);
-        Frame { s, t, n }
+        let local_to_world = Mat3A::from_cols(s, t, n);
+        Frame { local_to_world, world_to_local: local_to_world.transpose() }
     }
 
     #[inline]
     pub fn to_local(&self, v: Vec3A) -> Vec3A {
-        Vec3A::new(v.dot(self.s), v.dot(self.t), v.dot(self.n))
+        self.world_to_local * v
     }
 
     #[inline]
     pub fn to_world(&self, v: Vec3A) -> Vec3A {
-        self.s * v.x + self.t * v.y + self.n * v.z
+        self.local_to_world * v
     }
 }
 
@@ -101,9 +104,12 @@ mod tests {
     fn frame_is_orthonormal_for_all_axes() {
         for n in [Vec3A::Z, -Vec3A::Z, Vec3A::X, -Vec3A::Y, Vec3A::new(0.3, -0.4, 0.866).normalize()] {
             let f = Frame::from_normal(n);
-            assert!((f.s.length() - 1.0).abs() < 1e-6 && (f.t.length() - 1.0).abs() < 1e-6);
-            assert!(f.s.dot(f.t).abs() < 1e-6 && f.s.dot(n).abs() < 1e-6 && f.t.dot(n).abs() < 1e-6);
-            assert!((f.s.cross(f.t) - n).length() < 1e-5, "right-handed");
+            let (s, t) = (f.to_world(Vec3A::X), f.to_world(Vec3A::Y));
+            assert!((s.length() - 1.0).abs() < 1e-6 && (t.length() - 1.0).abs() < 1e-6);
+            assert!(s.dot(t).abs() < 1e-6 && s.dot(n).abs() < 1e-6 && t.dot(n).abs() < 1e-6);
+            assert!((s.cross(t) - n).length() < 1e-5, "right-handed");
+            assert_eq!(f.to_world(Vec3A::Z), n);
+            assert!((f.to_local(n) - Vec3A::Z).length() < 1e-6);
             let v = Vec3A::new(0.2, -0.5, 0.7);
             assert!((f.to_world(f.to_local(v)) - v).length() < 1e-6);
         }

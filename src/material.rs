@@ -30,6 +30,7 @@ use crate::bsdf::Bsdf;
 use crate::error::Error;
 use crate::scene::MaterialDesc;
 use glam::{Vec2, Vec3A};
+use std::borrow::Cow;
 use std::path::Path;
 use std::sync::Arc;
 
@@ -180,12 +181,13 @@ impl Material {
         material
     }
 
-    /// The BSDF at a hit point with texture coordinates `uv`.
+    /// The BSDF at a hit point with texture coordinates `uv`: borrowed for an untextured
+    /// surface, so a hit copies nothing.
     #[inline]
-    pub fn bsdf(&self, uv: Vec2) -> Bsdf {
-        match self.constant_bsdf {
-            Some(bsdf) => bsdf,
-            None => self.build_bsdf(uv),
+    pub fn bsdf(&self, uv: Vec2) -> Cow<'_, Bsdf> {
+        match &self.constant_bsdf {
+            Some(bsdf) => Cow::Borrowed(bsdf),
+            None => Cow::Owned(self.build_bsdf(uv)),
         }
     }
 
@@ -246,7 +248,7 @@ mod tests {
 
     /// The BSDF at uv (0, 0) of an untextured MTL material.
     fn bsdf_of(mtl: tobj::Material) -> Bsdf {
-        Material::from_desc(&MaterialDesc { mtl, diffuse_texture: None }).bsdf(Vec2::ZERO)
+        Material::from_desc(&MaterialDesc { mtl, diffuse_texture: None }).bsdf(Vec2::ZERO).into_owned()
     }
 
     #[test]
@@ -286,11 +288,11 @@ mod tests {
         let light = tobj::Material { emissive: Some([1.0, 2.0, 3.0]), ..mtl(None, Some([0.0; 3]), None, None, None) };
         let light = Material::from_desc(&MaterialDesc { mtl: light, diffuse_texture: None });
         assert_eq!(light.emission, Some(Vec3A::new(1.0, 2.0, 3.0)));
-        assert_eq!(light.bsdf(Vec2::ZERO), Bsdf::lambertian(Vec3A::ZERO));
+        assert_eq!(*light.bsdf(Vec2::ZERO), Bsdf::lambertian(Vec3A::ZERO));
         let dark = tobj::Material { emissive: Some([0.0; 3]), ..mtl(None, None, None, None, None) };
         assert_eq!(Material::from_desc(&MaterialDesc { mtl: dark, diffuse_texture: None }).emission, None);
         let default = Material::default();
-        assert_eq!(default.bsdf(Vec2::ZERO), Bsdf::Lambertian { albedo: Vec3A::splat(DEFAULT_ALBEDO) });
+        assert_eq!(*default.bsdf(Vec2::ZERO), Bsdf::Lambertian { albedo: Vec3A::splat(DEFAULT_ALBEDO) });
         assert!(!default.uses_uv() && default.emission.is_none());
     }
 
@@ -302,6 +304,6 @@ mod tests {
         };
         assert!(textured(2).uses_uv() && textured(3).uses_uv());
         assert!(!textured(7).uses_uv(), "glass ignores map_Kd");
-        assert_eq!(textured(2).bsdf(Vec2::new(0.25, 0.5)), Bsdf::lambertian(Vec3A::X));
+        assert_eq!(*textured(2).bsdf(Vec2::new(0.25, 0.5)), Bsdf::lambertian(Vec3A::X));
     }
 }

@@ -169,14 +169,11 @@ impl<'a> Wavefront<'a> {
                 state.throughput /= survival;
             }
 
-            let it = scene.interaction(hit);
             // Camera and BSDF-sampled directions are unit already.
             let wo_world = -ray.dir;
+            let it = scene.interaction(hit, wo_world);
             let ng = it.ng;
-            // A consistent frame: where wo lies between the geometric and the shading tangent
-            // planes, shade with the geometric normal (no black rims, no light leaks).
-            let ns = if wo_world.dot(it.ns) * wo_world.dot(ng) > 0.0 { it.ns } else { ng };
-            let frame = Frame::from_normal(ns);
+            let frame = Frame::from_normal(it.ns);
             let wo = frame.to_local(wo_world);
             let bsdf = scene.materials[it.material as usize].bsdf(it.uv);
             let origins = it.p.origins(ng);

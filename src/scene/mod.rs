@@ -38,7 +38,7 @@ pub struct Interaction {
     pub p: ErrPoint,
     /// Unit geometric normal of the triangle's winding (front side).
     pub ng: Vec3A,
-    /// Unit shading normal, on the same side as `ng`.
+    /// Unit shading normal, on the same side as `ng` and as `ng` on the side of `wo`.
     pub ns: Vec3A,
     pub uv: Vec2,
     pub material: u32,
@@ -132,10 +132,10 @@ impl Scene {
         &self.materials[self.triangle_material[tri as usize] as usize]
     }
 
-    /// The surface point for a hit, computed from its barycentrics (not from `org + t·dir`,
-    /// whose error grows with distance).
+    /// The surface point for a hit seen from direction `wo` (towards the viewer), computed
+    /// from its barycentrics (not from `org + t·dir`, whose error grows with distance).
     #[inline]
-    pub fn interaction(&self, hit: &Hit) -> Interaction {
+    pub fn interaction(&self, hit: &Hit, wo: Vec3A) -> Interaction {
         let idx = self.triangles[hit.prim as usize];
         let [p0, p1, p2] = idx.map(|i| self.positions[i as usize]);
         let (b1, b2) = (hit.u, hit.v);
@@ -146,7 +146,10 @@ impl Scene {
             Some(n) => {
                 let [n0, n1, n2] = idx.map(|i| n[i as usize]);
                 let ns = (b0 * n0 + b1 * n1 + b2 * n2).try_normalize().unwrap_or(ng);
-                if ns.dot(ng) < 0.0 { -ns } else { ns }
+                let ns = if ns.dot(ng) < 0.0 { -ns } else { ns };
+                // A consistent frame: where wo lies between the geometric and the shading
+                // tangent planes, shade with the geometric normal (no black rims, no leaks).
+                if wo.dot(ns) * wo.dot(ng) > 0.0 { ns } else { ng }
             }
             None => ng,
         };
