@@ -93,7 +93,7 @@ pub fn render(
         tiles
             .par_iter()
             .map(|&(x0, y0)| {
-                let tile = render_tile(scene, camera, backend, settings, x0, y0);
+                let tile = render_tile_for_cpu(scene, camera, backend, settings, x0, y0);
                 rays.fetch_add(tile.rays, Ordering::Relaxed);
                 non_finite.fetch_add(tile.non_finite, Ordering::Relaxed);
                 progress(tile.pixels.len() as u64 * settings.spp as u64);
@@ -129,6 +129,74 @@ struct TileResult {
     non_finite: u64,
 }
 
+/// `render_tile` compiled for the widest vector extensions this CPU has (x86-64-v4, -v3 or the
+/// baseline), chosen at run time so one binary runs everywhere. The copies compute the same
+/// bits: Rust never contracts a multiply and an add into an FMA, and every other operation is
+/// correctly rounded whatever its encoding.
+fn render_tile_for_cpu(scene: &Scene, camera: &Camera, backend: &dyn Backend, settings: &RenderSettings, x0: u32, y0: u32) -> TileResult {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if isa::has_v4() {
+            // SAFETY: the CPU has every feature the v4 copy was compiled for.
+            return unsafe { isa::render_tile_v4(scene, camera, backend, settings, x0, y0) };
+        }
+        if isa::has_v3() {
+            // SAFETY: the CPU has every feature the v3 copy was compiled for.
+            return unsafe { isa::render_tile_v3(scene, camera, backend, settings, x0, y0) };
+        }
+    }
+    render_tile(scene, camera, backend, settings, x0, y0)
+}
+
+#[cfg(target_arch = "x86_64")]
+mod isa {
+    use super::*;
+
+    pub fn has_v3() -> bool {
+        is_x86_feature_detected!("avx2")
+            && is_x86_feature_detected!("fma")
+            && is_x86_feature_detected!("bmi1")
+            && is_x86_feature_detected!("bmi2")
+            && is_x86_feature_detected!("lzcnt")
+            && is_x86_feature_detected!("movbe")
+            && is_x86_feature_detected!("f16c")
+    }
+
+    pub fn has_v4() -> bool {
+        has_v3()
+            && is_x86_feature_detected!("avx512f")
+            && is_x86_feature_detected!("avx512bw")
+            && is_x86_feature_detected!("avx512cd")
+            && is_x86_feature_detected!("avx512dq")
+            && is_x86_feature_detected!("avx512vl")
+    }
+
+    #[target_feature(enable = "avx2,fma,bmi1,bmi2,lzcnt,movbe,f16c")]
+    pub unsafe fn render_tile_v3(
+        scene: &Scene,
+        camera: &Camera,
+        backend: &dyn Backend,
+        settings: &RenderSettings,
+        x0: u32,
+        y0: u32,
+    ) -> TileResult {
+        render_tile(scene, camera, backend, settings, x0, y0)
+    }
+
+    #[target_feature(enable = "avx2,fma,bmi1,bmi2,lzcnt,movbe,f16c,avx512f,avx512bw,avx512cd,avx512dq,avx512vl")]
+    pub unsafe fn render_tile_v4(
+        scene: &Scene,
+        camera: &Camera,
+        backend: &dyn Backend,
+        settings: &RenderSettings,
+        x0: u32,
+        y0: u32,
+    ) -> TileResult {
+        render_tile(scene, camera, backend, settings, x0, y0)
+    }
+}
+
+#[inline(always)]
 fn render_tile(scene: &Scene, camera: &Camera, backend: &dyn Backend, settings: &RenderSettings, x0: u32, y0: u32) -> TileResult {
     let pixels = crate::camera::pixels_in_blocks(x0..(x0 + TILE).min(camera.width), y0..(y0 + TILE).min(camera.height));
     let mut sums = vec![PixelSums::default(); pixels.len()];
@@ -156,4 +224,48 @@ fn render_tile(scene: &Scene, camera: &Camera, backend: &dyn Backend, settings: 
     }
     let pixels = pixels.iter().zip(sums).map(|(&(x, y), s)| (y * camera.width + x, s)).collect();
     TileResult { pixels, rays: wave.rays_traced, non_finite }
+}
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod tests {
+    use super::*;
+    use crate::accel::{BackendKind, BuildOptions};
+    use clap::Parser;
+    use std::path::Path;
+
+    /// A tile's per-pixel sums, as bits.
+    fn bits(tile: &TileResult) -> Vec<(u32, [u64; 6])> {
+        let b = |v: DVec3| v.to_array().map(f64::to_bits);
+        tile.pixels.iter().map(|(i, s)| (*i, [b(s.sum), b(s.sum_sq)].concat().try_into().unwrap())).collect()
+    }
+
+    #[test]
+    fn every_instruction_set_copy_renders_the_same_bits() {
+        // Scenes with every BSDF and light kind, so every code path runs in each copy.
+        for rel in ["delta-mix/delta-mix.obj", "cornell-glass/cornell-glass.obj"] {
+            let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(rel);
+            let argv = ["fastpt", path.to_str().unwrap(), "--width", "32", "--height", "32", "--spp", "16"];
+            let options = crate::cli::Cli::try_parse_from(argv).unwrap().render;
+            let job = crate::cli::prepare(&options, &crate::scene::load(&path).unwrap()).unwrap();
+            let backend = crate::accel::build(BackendKind::Bvh, &job.scene.mesh(), BuildOptions::default()).unwrap();
+            let (scene, camera, settings) = (&job.scene, &job.camera, &job.settings);
+            for (x0, y0) in [(0, 0), (16, 16)] {
+                let baseline = bits(&render_tile(scene, camera, backend.as_ref(), settings, x0, y0));
+                let mut compared = 0;
+                if isa::has_v3() {
+                    // SAFETY: the CPU has the v3 features.
+                    let v3 = unsafe { isa::render_tile_v3(scene, camera, backend.as_ref(), settings, x0, y0) };
+                    assert!(bits(&v3) == baseline, "{rel}: the x86-64-v3 copy differs");
+                    compared += 1;
+                }
+                if isa::has_v4() {
+                    // SAFETY: the CPU has the v4 features.
+                    let v4 = unsafe { isa::render_tile_v4(scene, camera, backend.as_ref(), settings, x0, y0) };
+                    assert!(bits(&v4) == baseline, "{rel}: the x86-64-v4 copy differs");
+                    compared += 1;
+                }
+                eprintln!("{rel} tile ({x0}, {y0}): {compared} instruction-set copies agree bit for bit");
+            }
+        }
+    }
 }

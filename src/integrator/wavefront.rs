@@ -77,6 +77,9 @@ impl<'a> Wavefront<'a> {
     }
 
     /// Traces samples `samples` of every pixel; returns radiance per path, sample-major.
+    // Always inlined (as are the stages below), so each instruction-set copy of the tile
+    // renderer in `integrator` compiles its own.
+    #[inline(always)]
     pub fn run(&mut self, pixels: &[(u32, u32)], samples: Range<u32>) -> Vec<Vec3A> {
         let seed = self.settings.seed;
         self.paths.clear();
@@ -117,6 +120,7 @@ impl<'a> Wavefront<'a> {
         self.paths.iter().map(|p| p.radiance).collect()
     }
 
+    #[inline(always)]
     fn trace_rays(&mut self, coherence: Coherence) {
         self.hits.clear();
         self.hits.resize(self.rays.len(), Hit::MISS);
@@ -128,6 +132,7 @@ impl<'a> Wavefront<'a> {
     /// light sampling at the vertex it left; weight 1 for camera rays, whose density is
     /// discrete), then, for `depth <= max_depth`, Russian roulette, one light sample (a shadow
     /// ray) and, if `continue_paths`, one BSDF sample (the next ray).
+    #[inline(always)]
     fn shade(&mut self, depth: u32, continue_paths: bool) {
         let (scene, settings) = (self.scene, self.settings);
         let (lights, strategy) = (&scene.lights, settings.strategy);
@@ -218,6 +223,7 @@ impl<'a> Wavefront<'a> {
         }
     }
 
+    #[inline(always)]
     fn trace_shadows(&mut self) {
         self.occluded.clear();
         self.occluded.resize(self.shadow_rays.len(), false);
