@@ -249,6 +249,14 @@ impl Bsdf {
         }
     }
 
+    /// Whether `sample` reads its `u_lobe` argument (it has more than one lobe to choose
+    /// from), so callers can skip drawing it.
+    #[inline]
+    pub fn uses_lobe_sample(&self) -> bool {
+        !matches!(self, Bsdf::Lambertian { .. } | Bsdf::Mirror { .. } | Bsdf::Phong { p_glossy: 1.0, .. })
+            && !matches!(self, Bsdf::Dielectric { eta: 1.0 })
+    }
+
     /// f·|cos θᵢ| of the smooth lobes. It is zero unless `wi` is in `wo`'s hemisphere, because
     /// no smooth lobe transmits.
     #[inline]

@@ -60,6 +60,8 @@ pub struct LightCollection {
     /// Triangle id → light index, present only when the scene has emissive triangles.
     tri_light: Vec<u32>,
     environment: Option<u32>,
+    /// Some light is an area or environment light.
+    samples_points: bool,
 }
 
 const NO_LIGHT: u32 = u32::MAX;
@@ -91,7 +93,8 @@ impl LightCollection {
                 Light::Point { .. } | Light::Spot { .. } | Light::Directional { .. } => {}
             }
         }
-        LightCollection { lights, selection, tri_light, environment }
+        let samples_points = lights.iter().any(|l| matches!(l, Light::Triangle { .. } | Light::Environment { .. }));
+        LightCollection { lights, selection, tri_light, environment, samples_points }
     }
 
     pub fn len(&self) -> usize {
@@ -181,6 +184,19 @@ impl LightCollection {
             return 0.0;
         }
         self.pmf(index) * (hit - reference).length_squared() / (cos_light * area)
+    }
+
+    /// Whether `sample` reads its `u_select` argument (more than one light to choose from).
+    #[inline]
+    pub fn uses_select_sample(&self) -> bool {
+        matches!(self.selection, Selection::Distribution(_))
+    }
+
+    /// Whether `sample` reads its `u` argument (some light has an area or directions to
+    /// choose from), so callers can skip drawing it.
+    #[inline]
+    pub fn uses_point_sample(&self) -> bool {
+        self.samples_points
     }
 
     /// Whether a ray can find emission by hitting something (an emissive triangle or the

@@ -149,3 +149,23 @@ fn a_single_light_needs_no_selection() {
     assert_eq!(s.pdf, fastpt::sampling::Pdf::Discrete(1.0));
     assert!((s.radiance - Vec3A::ONE).length() < 1e-6, "intensity / r² with r = 1");
 }
+
+#[test]
+fn collections_that_skip_a_sample_dimension_ignore_it() {
+    let x = Vec3A::new(-0.2, 0.3, 0.1);
+    let delta_only: Vec<Light> = lights().into_iter().filter(|l| is_delta(l)).collect();
+    for (lights, name) in [(delta_only.clone(), "delta lights"), (delta_only[..1].to_vec(), "one point light")] {
+        let lc = LightCollection::new(lights, 5, LightSelect::Power, 4.0);
+        assert!(!lc.uses_point_sample(), "{name}");
+        let mut rng = Pcg32::new(11);
+        for _ in 0..1000 {
+            let u_select = rng.next_f32();
+            let key = |s: Option<fastpt::light::LightSample>| s.map(|s| (s.light, s.wi, s.radiance, s.target));
+            let reference = key(lc.sample(u_select, [0.0; 2], x));
+            assert_eq!(key(lc.sample(u_select, rng.next_2d(), x)), reference, "{name}");
+            if !lc.uses_select_sample() {
+                assert_eq!(key(lc.sample(0.0, [0.0; 2], x)), reference, "{name}");
+            }
+        }
+    }
+}

@@ -552,3 +552,26 @@ fn grazing_directions_are_finite() {
     }
 }
 
+
+#[test]
+fn bsdfs_that_skip_the_lobe_sample_ignore_it() {
+    let mut all = reflecting_bsdfs();
+    all.extend([Bsdf::dielectric(1.0), Bsdf::dielectric(1.5), Bsdf::phong(Vec3A::ZERO, Vec3A::splat(0.7), 30.0)]);
+    let mut skipping = 0;
+    for bsdf in all {
+        if bsdf.uses_lobe_sample() {
+            continue;
+        }
+        skipping += 1;
+        for (theta, back) in incident() {
+            let wo = wo_at(theta, back);
+            for u in [[0.1, 0.2], [0.7, 0.9]] {
+                let reference = bsdf.sample(wo, 0.0, u);
+                for u_lobe in [0.3, 0.999] {
+                    assert_eq!(bsdf.sample(wo, u_lobe, u).map(|s| (s.wi, s.value)), reference.map(|s| (s.wi, s.value)), "{bsdf:?}");
+                }
+            }
+        }
+    }
+    assert!(skipping >= 3, "the set covers Lambertian, mirror and single-lobe Phong");
+}

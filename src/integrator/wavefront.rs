@@ -184,7 +184,10 @@ impl<'a> Wavefront<'a> {
             let origins = it.p.origins(ng);
 
             if bsdf.lobes().has_smooth() {
-                let sample = lights.sample(rng.get(base + DIM_LIGHT_SELECT), rng.get2(base + DIM_LIGHT_POINT), it.p.p);
+                // Draw only what the collection reads: hashes are a measurable share of a vertex.
+                let u_select = if lights.uses_select_sample() { rng.get(base + DIM_LIGHT_SELECT) } else { 0.0 };
+                let u_point = if lights.uses_point_sample() { rng.get2(base + DIM_LIGHT_POINT) } else { [0.0; 2] };
+                let sample = lights.sample(u_select, u_point, it.p.p);
                 if let Some(ls) = sample {
                     let wi = frame.to_local(ls.wi);
                     // Shading and geometry must agree on wi's side, or light would leak.
@@ -208,7 +211,8 @@ impl<'a> Wavefront<'a> {
             if !continue_paths {
                 continue;
             }
-            let Some(bs) = bsdf.sample(wo, rng.get(base + DIM_BSDF_LOBE), rng.get2(base + DIM_BSDF_DIR)) else {
+            let u_lobe = if bsdf.uses_lobe_sample() { rng.get(base + DIM_BSDF_LOBE) } else { 0.0 };
+            let Some(bs) = bsdf.sample(wo, u_lobe, rng.get2(base + DIM_BSDF_DIR)) else {
                 continue;
             };
             let wi = frame.to_world(bs.wi);
