@@ -159,7 +159,7 @@ fn phong_lobe(wo: Vec3A, wi: Vec3A, exponent: f32) -> f32 {
 }
 
 /// A cosine-weighted direction in `wo`'s hemisphere.
-#[inline]
+#[inline(always)]
 fn diffuse_direction(wo: Vec3A, u: [f32; 2]) -> Vec3A {
     let d = square_to_cosine_hemisphere(u);
     if wo.z < 0.0 {
@@ -294,8 +294,9 @@ impl Bsdf {
         }
     }
 
-    /// Chooses a lobe with `u_lobe` and, for a smooth lobe, a direction with `u`.
-    #[inline]
+    /// Chooses a lobe with `u_lobe` and, for a smooth lobe, a direction with `u`. Always
+    /// inlined, so the integrator's instruction-set copies each get their own.
+    #[inline(always)]
     pub fn sample(&self, wo: Vec3A, u_lobe: f32, u: [f32; 2]) -> Option<BsdfSample> {
         // A grazing wo has no hemisphere to reflect into, and its radiance has zero weight.
         if wo.z == 0.0 {
@@ -329,7 +330,7 @@ impl Bsdf {
 
     /// The value and mixture density of a direction chosen by one of the smooth lobes. They come
     /// from `eval` and `pdf`, so a sample always agrees with them.
-    #[inline]
+    #[inline(always)]
     fn smooth_sample(&self, wo: Vec3A, wi: Vec3A, lobes: Lobes) -> Option<BsdfSample> {
         let pdf = self.pdf(wo, wi);
         (pdf > 0.0).then(|| BsdfSample { value: self.eval(wo, wi), wi, pdf: Pdf::SolidAngle(pdf), lobes })

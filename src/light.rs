@@ -120,7 +120,8 @@ impl LightCollection {
 
     /// Light-collection sampling from `reference`: `None` is a failed sample, which the caller
     /// averages in as zero (no light, the back of an area light, a degenerate density).
-    #[inline]
+    // Always inlined, so the integrator's instruction-set copies each get their own.
+    #[inline(always)]
     pub fn sample(&self, u_select: f32, u: [f32; 2], reference: Vec3A) -> Option<LightSample> {
         if self.lights.is_empty() {
             return None;
