@@ -214,12 +214,13 @@ impl EmbreeBackend {
             for (lane, ray) in rays.iter().enumerate() {
                 packet.0.set(lane, ray, self.robust);
             }
+            let ends = packet.0.tfar;
             let valid = if rays.len() == N { &full } else { &ValidMask::first(rays.len()) };
             self.occluded_packet(&mut context, valid, &mut packet);
-            for ((out, ray), end) in occluded.iter_mut().zip(rays).zip(packet.0.tfar) {
+            for ((out, end), set) in occluded.iter_mut().zip(packet.0.tfar).zip(ends) {
                 // Embree writes -inf into tfar on occlusion and leaves it alone otherwise, so any
                 // change means occluded (comparing bits keeps NaN and -inf inputs unoccluded).
-                *out = end.to_bits() != tfar(ray).to_bits();
+                *out = end.to_bits() != set.to_bits();
             }
         }
     }
