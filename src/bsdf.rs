@@ -52,9 +52,9 @@
 //! compressed into the smaller solid angle inside. A closed object with the light outside gives
 //! the same image with or without the scaling, but radiance measured inside the medium differs.
 
-use crate::sampling::{square_to_cosine_hemisphere, Pdf};
+use crate::sampling::{sin_cos_turn, square_to_cosine_hemisphere, Pdf};
 use glam::Vec3A;
-use std::f32::consts::{FRAC_1_PI, PI};
+use std::f32::consts::FRAC_1_PI;
 
 /// Which kinds of lobe a BSDF has.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -179,7 +179,7 @@ fn phong_direction(wo: Vec3A, exponent: f32, u: [f32; 2]) -> Vec3A {
     // width in f32.
     let one_minus_cos = -(u[0].ln() / (exponent + 1.0)).exp_m1();
     let sin_alpha = (one_minus_cos * (2.0 - one_minus_cos)).max(0.0).sqrt();
-    let (sin_phi, cos_phi) = (2.0 * PI * u[1]).sin_cos();
+    let (sin_phi, cos_phi) = sin_cos_turn(u[1]);
     (t * cos_phi + b * sin_phi) * sin_alpha + r * (1.0 - one_minus_cos)
 }
 

@@ -1,7 +1,7 @@
 //! Random numbers, warps with their densities, discrete distributions and MIS.
 
-use glam::{Vec2, Vec3A};
-use std::f32::consts::{FRAC_1_PI, FRAC_PI_4, PI};
+use glam::Vec3A;
+use std::f32::consts::{FRAC_1_PI, FRAC_PI_2, PI};
 
 /// A counter-based generator: every value is a hash of (seed, pixel, sample, dimension), so a
 /// render is a pure function of its inputs whatever the thread count or scheduling.
@@ -86,21 +86,18 @@ pub fn balance_weight(this: Pdf, other: impl FnOnce() -> f32) -> f32 {
     }
 }
 
-/// Shirley–Chiu concentric map from the unit square to the unit disk (low distortion).
-/// Branch-free: the wedge test picks which coordinate is the radius, and the angle within the
-/// wedge is at most π/4, where a short polynomial gives sine and cosine to f32 precision.
+/// sin 2πu and cos 2πu for u in [0, 1), without a library call: 4u splits into a quarter turn
+/// k (exactly) and a remainder of at most an eighth of a turn, where a short polynomial is
+/// accurate to f32 precision, then the quarter turns rotate the result exactly.
 #[inline]
-pub fn square_to_disk_concentric(u: [f32; 2]) -> Vec2 {
-    let (x, y) = (2.0 * u[0] - 1.0, 2.0 * u[1] - 1.0);
-    let swap = x.abs() <= y.abs();
-    let (r, other) = if swap { (y, x) } else { (x, y) };
-    if r == 0.0 {
-        return Vec2::ZERO;
-    }
-    let (sin, cos) = sin_cos_quarter(FRAC_PI_4 * (other / r));
-    // Wedges about ±y have angle π/2 − φ, so sine and cosine trade places.
-    let (dx, dy) = if swap { (sin, cos) } else { (cos, sin) };
-    r * Vec2::new(dx, dy)
+pub fn sin_cos_turn(u: f32) -> (f32, f32) {
+    let quarters = 4.0 * u;
+    let k = quarters.round();
+    let (s, c) = sin_cos_quarter((quarters - k) * FRAC_PI_2);
+    // k ∈ {0, 1, 2, 3, 4}; rotating by k·π/2 maps (c, s) to (c, s), (−s, c), (−c, −s), (s, −c).
+    let k = k as u32;
+    let (c, s) = if k & 1 == 1 { (-s, c) } else { (c, s) };
+    if k & 2 == 2 { (-s, -c) } else { (s, c) }
 }
 
 /// sin φ and cos φ for |φ| ≤ π/4: Cephes' single-precision minimax polynomials (about 1 ulp).
@@ -112,12 +109,14 @@ fn sin_cos_quarter(phi: f32) -> (f32, f32) {
     (sin, cos)
 }
 
-/// Cosine-weighted direction about +z (Malley's method).
+/// Cosine-weighted direction about +z (Malley's method on the polar disk map). The samples
+/// are independent, so the concentric map's lower distortion buys nothing; the polar map needs
+/// no division, and its height comes straight from u₀, in parallel with the angle.
 #[inline]
 pub fn square_to_cosine_hemisphere(u: [f32; 2]) -> Vec3A {
-    let d = square_to_disk_concentric(u);
-    let z = (1.0 - d.length_squared()).max(0.0).sqrt();
-    Vec3A::new(d.x, d.y, z)
+    let r = u[0].sqrt();
+    let (sin, cos) = sin_cos_turn(u[1]);
+    Vec3A::new(r * cos, r * sin, (1.0 - u[0]).sqrt())
 }
 
 #[inline]
@@ -129,8 +128,8 @@ pub fn cosine_hemisphere_pdf(cos_theta: f32) -> f32 {
 pub fn square_to_uniform_sphere(u: [f32; 2]) -> Vec3A {
     let z = 1.0 - 2.0 * u[0];
     let r = (1.0 - z * z).max(0.0).sqrt();
-    let phi = 2.0 * PI * u[1];
-    Vec3A::new(r * phi.cos(), r * phi.sin(), z)
+    let (sin, cos) = sin_cos_turn(u[1]);
+    Vec3A::new(r * cos, r * sin, z)
 }
 
 pub const UNIFORM_SPHERE_PDF: f32 = 1.0 / (4.0 * PI);
@@ -201,6 +200,7 @@ impl Distribution1D {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use glam::Vec2;
     use crate::testing::{chi2_discrete, SphericalChi2};
 
     #[test]
@@ -235,37 +235,18 @@ mod tests {
     }
 
     #[test]
-    fn quarter_sine_and_cosine_are_accurate_to_an_ulp_or_two() {
+    fn turn_sine_and_cosine_are_accurate_to_an_ulp_or_two() {
         let mut worst = 0.0f64;
-        for i in -10_000..=10_000 {
-            let phi = FRAC_PI_4 * i as f32 / 10_000.0;
-            let (s, c) = sin_cos_quarter(phi);
-            let (rs, rc) = (phi as f64).sin_cos();
-            worst = worst.max((s as f64 - rs).abs()).max((c as f64 - rc).abs());
-        }
-        // f32 ulp at 1 is 1.2e-7: the polynomials stay within two.
-        assert!(worst < 2.4e-7, "{worst}");
-    }
-
-    #[test]
-    fn concentric_disk_matches_the_f64_map() {
-        let mut worst = 0.0f64;
-        for i in 0..=200 {
-            for j in 0..=200 {
-                let u = [i as f32 / 200.0, j as f32 / 200.0];
-                let d = square_to_disk_concentric(u);
-                let (x, y) = (2.0 * u[0] as f64 - 1.0, 2.0 * u[1] as f64 - 1.0);
-                let (r, theta) = if x == 0.0 && y == 0.0 {
-                    (0.0, 0.0)
-                } else if x.abs() > y.abs() {
-                    (x, std::f64::consts::FRAC_PI_4 * (y / x))
-                } else {
-                    (y, std::f64::consts::FRAC_PI_2 - std::f64::consts::FRAC_PI_4 * (x / y))
-                };
-                worst = worst.max((d.x as f64 - r * theta.cos()).abs()).max((d.y as f64 - r * theta.sin()).abs());
+        for i in 0..(1 << 16) {
+            // Every 2⁻¹⁶ of a turn, and the grid's neighbours of the quadrant boundaries.
+            for u in [i as f32 / 65536.0, (i as f32 / 65536.0).next_up()] {
+                let (s, c) = sin_cos_turn(u);
+                let (rs, rc) = (std::f64::consts::TAU * u as f64).sin_cos();
+                worst = worst.max((s as f64 - rs).abs()).max((c as f64 - rc).abs());
             }
         }
-        assert!(worst < 4e-7, "{worst}");
+        // f32's ulp at 1 is 1.2e-7: within two, plus the rounding of 2πu itself.
+        assert!(worst < 3e-7, "{worst}");
     }
 
     #[test]
