@@ -92,6 +92,8 @@ pub fn render(
     let results: Vec<Vec<(u32, PixelSums)>> = pool.install(|| {
         tiles
             .par_iter()
+            // One tile per job, so an idle thread can always steal the next tile.
+            .with_max_len(1)
             .map(|&(x0, y0)| {
                 let tile = render_tile_for_cpu(scene, camera, backend, settings, x0, y0);
                 rays.fetch_add(tile.rays, Ordering::Relaxed);
