@@ -22,8 +22,19 @@ const GOLDEN: u64 = 0x9e37_79b9_7f4a_7c15;
 
 impl Rng {
     pub fn new(seed: u64, pixel: u64, sample: u64) -> Rng {
-        let key = mix64(mix64(mix64(seed ^ GOLDEN).wrapping_add(pixel)).wrapping_add(sample));
-        Rng { key }
+        Rng::for_sample(Rng::pixel_key(seed, pixel), sample)
+    }
+
+    /// The part of the key that `seed` and `pixel` fix, for callers that draw many samples of
+    /// one pixel: `for_sample(pixel_key(seed, pixel), sample)` is `new(seed, pixel, sample)`.
+    #[inline]
+    pub fn pixel_key(seed: u64, pixel: u64) -> u64 {
+        mix64(mix64(seed ^ GOLDEN).wrapping_add(pixel))
+    }
+
+    #[inline]
+    pub fn for_sample(pixel_key: u64, sample: u64) -> Rng {
+        Rng { key: mix64(pixel_key.wrapping_add(sample)) }
     }
 
     /// A uniform value in [0, 1) for dimension `dim`.
@@ -218,6 +229,15 @@ mod tests {
         }
         let outcome = chi2_discrete(&counts, &[1.0 / 16.0; 16], n);
         assert!(outcome.p_value > 1e-3, "{outcome:?}");
+    }
+
+    #[test]
+    fn per_pixel_keys_give_the_same_generator() {
+        for (seed, pixel, sample) in [(0, 0, 0), (7, 12345, 3), (u64::MAX, 1 << 40, 99)] {
+            let a = Rng::new(seed, pixel, sample);
+            let b = Rng::for_sample(Rng::pixel_key(seed, pixel), sample);
+            assert_eq!((a.get(3), a.get2(8)), (b.get(3), b.get2(8)));
+        }
     }
 
     #[test]

@@ -41,6 +41,8 @@ pub struct Wavefront<'a> {
     backend: &'a dyn Backend,
     settings: &'a RenderSettings,
     paths: Vec<PathState>,
+    /// `Rng::pixel_key` of each pixel of the current run.
+    pixel_keys: Vec<u64>,
     /// Live paths: index into `paths`, with the ray each is on and what it hit.
     live: Vec<u32>,
     rays: Vec<Ray>,
@@ -63,6 +65,7 @@ impl<'a> Wavefront<'a> {
             backend,
             settings,
             paths: Vec::new(),
+            pixel_keys: Vec::new(),
             live: Vec::new(),
             rays: Vec::new(),
             hits: Vec::new(),
@@ -84,10 +87,11 @@ impl<'a> Wavefront<'a> {
         let seed = self.settings.seed;
         self.paths.clear();
         self.rays.clear();
+        self.pixel_keys.clear();
+        self.pixel_keys.extend(pixels.iter().map(|&(x, y)| Rng::pixel_key(seed, y as u64 * self.camera.width as u64 + x as u64)));
         for sample in samples {
-            for &(x, y) in pixels {
-                let pixel = y as u64 * self.camera.width as u64 + x as u64;
-                let rng = Rng::new(seed, pixel, sample as u64);
+            for (&(x, y), &key) in pixels.iter().zip(&self.pixel_keys) {
+                let rng = Rng::for_sample(key, sample as u64);
                 self.rays.push(self.camera.ray(x, y, rng.get2(0)));
                 self.paths.push(PathState {
                     rng,
