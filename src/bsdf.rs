@@ -253,8 +253,10 @@ impl Bsdf {
     /// from), so callers can skip drawing it.
     #[inline]
     pub fn uses_lobe_sample(&self) -> bool {
-        !matches!(self, Bsdf::Lambertian { .. } | Bsdf::Mirror { .. } | Bsdf::Phong { p_glossy: 1.0, .. })
-            && !matches!(self, Bsdf::Dielectric { eta: 1.0 })
+        !matches!(
+            self,
+            Bsdf::Lambertian { .. } | Bsdf::Mirror { .. } | Bsdf::Phong { p_glossy: 1.0, .. } | Bsdf::Dielectric { eta: 1.0 }
+        )
     }
 
     /// f·|cos θᵢ| of the smooth lobes. It is zero unless `wi` is in `wo`'s hemisphere, because

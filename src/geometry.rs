@@ -31,19 +31,32 @@ impl ErrPoint {
     /// both once, for its light and its BSDF ray.
     #[inline]
     pub fn origins(&self, n: Vec3A) -> Origins {
-        let offset = n.abs().dot(self.err) * n;
-        let (front, back) = (self.p + offset, self.p - offset);
-        // One more step of at least an ulp away from the surface per axis (branch-free: a step
-        // of |x|·ε moves x by one or two ulps; a zero offset component moves nothing).
-        let step = Vec3A::select(offset.cmpeq(Vec3A::ZERO), Vec3A::ZERO, Vec3A::ONE.copysign(offset)) * f32::EPSILON;
-        Origins { front: front + step * front.abs(), back: back - step * back.abs(), n }
+        let offset = self.offset(n);
+        Origins { front: step_away(self.p + offset, offset), back: step_away(self.p - offset, -offset), n }
     }
 
-    /// The origin for a ray towards `w` (see `origins`).
+    /// The origin for a ray towards `w` (one side of `origins`).
     #[inline]
     pub fn offset_towards(&self, n: Vec3A, w: Vec3A) -> Vec3A {
-        self.origins(n).towards(w)
+        let offset = self.offset(n);
+        let offset = if w.dot(n) < 0.0 { -offset } else { offset };
+        step_away(self.p + offset, offset)
     }
+
+    /// The error box's extent along `n`, as a vector along `n`.
+    #[inline]
+    fn offset(&self, n: Vec3A) -> Vec3A {
+        n.abs().dot(self.err) * n
+    }
+}
+
+/// `po` (the point moved by `offset`) moved one more step of at least an ulp per axis in the
+/// direction of `offset`. Branch-free: a step of |x|·ε moves x by one or two ulps, and a zero
+/// offset component moves nothing.
+#[inline]
+fn step_away(po: Vec3A, offset: Vec3A) -> Vec3A {
+    let sign = Vec3A::select(offset.cmpeq(Vec3A::ZERO), Vec3A::ZERO, Vec3A::ONE.copysign(offset));
+    po + sign * f32::EPSILON * po.abs()
 }
 
 /// Ray origins on both sides of a surface point; see `ErrPoint::origins`.

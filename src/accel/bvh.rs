@@ -29,9 +29,9 @@ impl BvhBackend {
             .indices
             .iter()
             .map(|t| Triangle {
-                v0: mesh.positions[t[0] as usize].into(),
-                v1: mesh.positions[t[1] as usize].into(),
-                v2: mesh.positions[t[2] as usize].into(),
+                v0: mesh.positions[t[0] as usize],
+                v1: mesh.positions[t[1] as usize],
+                v2: mesh.positions[t[2] as usize],
             })
             .collect();
         if tris.is_empty() {
@@ -212,7 +212,7 @@ impl NodeRay {
         // computes 0·inf = NaN; unlike obvhs we never shrink genuine small reciprocals.
         let inv = |d: f32| if d.abs() < 1e-30 { 1e30f32.copysign(d) } else { 1.0 / d };
         let mut r = NodeRay {
-            org: ray.org.into(),
+            org: ray.org,
             dir_neg: [ray.dir.x < 0.0, ray.dir.y < 0.0, ray.dir.z < 0.0],
             inv_dir: Vec3A::new(inv(ray.dir.x), inv(ray.dir.y), inv(ray.dir.z)),
             tmin: ray.tmin,

@@ -137,15 +137,9 @@ struct TileResult {
 /// correctly rounded whatever its encoding.
 fn render_tile_for_cpu(scene: &Scene, camera: &Camera, backend: &dyn Backend, settings: &RenderSettings, x0: u32, y0: u32) -> TileResult {
     #[cfg(target_arch = "x86_64")]
-    {
-        if isa::has_v4() {
-            // SAFETY: the CPU has every feature the v4 copy was compiled for.
-            return unsafe { isa::render_tile_v4(scene, camera, backend, settings, x0, y0) };
-        }
-        if isa::has_v3() {
-            // SAFETY: the CPU has every feature the v3 copy was compiled for.
-            return unsafe { isa::render_tile_v3(scene, camera, backend, settings, x0, y0) };
-        }
+    if let Some(copy) = isa::COPIES.iter().find(|copy| (copy.supported)()) {
+        // SAFETY: the CPU has every feature this copy was compiled for.
+        return unsafe { (copy.render)(scene, camera, backend, settings, x0, y0) };
     }
     render_tile(scene, camera, backend, settings, x0, y0)
 }
@@ -154,48 +148,46 @@ fn render_tile_for_cpu(scene: &Scene, camera: &Camera, backend: &dyn Backend, se
 mod isa {
     use super::*;
 
-    pub fn has_v3() -> bool {
-        is_x86_feature_detected!("avx2")
-            && is_x86_feature_detected!("fma")
-            && is_x86_feature_detected!("bmi1")
-            && is_x86_feature_detected!("bmi2")
-            && is_x86_feature_detected!("lzcnt")
-            && is_x86_feature_detected!("movbe")
-            && is_x86_feature_detected!("f16c")
+    /// One compiled copy of `render_tile`. `render` may be called only where `supported()`.
+    pub struct Copy {
+        pub supported: fn() -> bool,
+        pub render: unsafe fn(&Scene, &Camera, &dyn Backend, &RenderSettings, u32, u32) -> TileResult,
     }
 
-    pub fn has_v4() -> bool {
-        has_v3()
-            && is_x86_feature_detected!("avx512f")
-            && is_x86_feature_detected!("avx512bw")
-            && is_x86_feature_detected!("avx512cd")
-            && is_x86_feature_detected!("avx512dq")
-            && is_x86_feature_detected!("avx512vl")
+    /// A copy whose run-time check and compile-time features come from one list, so the
+    /// two cannot drift apart.
+    macro_rules! copy {
+        ($name:ident, [$($feature:tt),+]) => {
+            mod $name {
+                use super::*;
+
+                pub fn supported() -> bool {
+                    $(is_x86_feature_detected!($feature))&&+
+                }
+
+                $(#[target_feature(enable = $feature)])+
+                pub unsafe fn render(
+                    scene: &Scene,
+                    camera: &Camera,
+                    backend: &dyn Backend,
+                    settings: &RenderSettings,
+                    x0: u32,
+                    y0: u32,
+                ) -> TileResult {
+                    render_tile(scene, camera, backend, settings, x0, y0)
+                }
+            }
+        };
     }
 
-    #[target_feature(enable = "avx2,fma,bmi1,bmi2,lzcnt,movbe,f16c")]
-    pub unsafe fn render_tile_v3(
-        scene: &Scene,
-        camera: &Camera,
-        backend: &dyn Backend,
-        settings: &RenderSettings,
-        x0: u32,
-        y0: u32,
-    ) -> TileResult {
-        render_tile(scene, camera, backend, settings, x0, y0)
-    }
+    copy!(v3, ["avx2", "fma", "bmi1", "bmi2", "lzcnt", "movbe", "f16c"]);
+    copy!(v4, ["avx2", "fma", "bmi1", "bmi2", "lzcnt", "movbe", "f16c", "avx512f", "avx512bw", "avx512cd", "avx512dq", "avx512vl"]);
 
-    #[target_feature(enable = "avx2,fma,bmi1,bmi2,lzcnt,movbe,f16c,avx512f,avx512bw,avx512cd,avx512dq,avx512vl")]
-    pub unsafe fn render_tile_v4(
-        scene: &Scene,
-        camera: &Camera,
-        backend: &dyn Backend,
-        settings: &RenderSettings,
-        x0: u32,
-        y0: u32,
-    ) -> TileResult {
-        render_tile(scene, camera, backend, settings, x0, y0)
-    }
+    /// Widest first (x86-64-v4, then -v3): the first supported copy is the one to run.
+    pub const COPIES: [Copy; 2] = [
+        Copy { supported: v4::supported, render: v4::render },
+        Copy { supported: v3::supported, render: v3::render },
+    ];
 }
 
 #[inline(always)]
@@ -254,16 +246,10 @@ mod tests {
             for (x0, y0) in [(0, 0), (16, 16)] {
                 let baseline = bits(&render_tile(scene, camera, backend.as_ref(), settings, x0, y0));
                 let mut compared = 0;
-                if isa::has_v3() {
-                    // SAFETY: the CPU has the v3 features.
-                    let v3 = unsafe { isa::render_tile_v3(scene, camera, backend.as_ref(), settings, x0, y0) };
-                    assert!(bits(&v3) == baseline, "{rel}: the x86-64-v3 copy differs");
-                    compared += 1;
-                }
-                if isa::has_v4() {
-                    // SAFETY: the CPU has the v4 features.
-                    let v4 = unsafe { isa::render_tile_v4(scene, camera, backend.as_ref(), settings, x0, y0) };
-                    assert!(bits(&v4) == baseline, "{rel}: the x86-64-v4 copy differs");
+                for (index, copy) in isa::COPIES.iter().enumerate().filter(|(_, copy)| (copy.supported)()) {
+                    // SAFETY: the CPU has this copy's features.
+                    let tile = unsafe { (copy.render)(scene, camera, backend.as_ref(), settings, x0, y0) };
+                    assert!(bits(&tile) == baseline, "{rel}: copy {index} of isa::COPIES differs");
                     compared += 1;
                 }
                 eprintln!("{rel} tile ({x0}, {y0}): {compared} instruction-set copies agree bit for bit");
