@@ -3,6 +3,7 @@
 
 mod wavefront;
 
+use wavefront::Wavefront;
 use crate::accel::Backend;
 use crate::camera::Camera;
 use crate::film::Film;
@@ -10,6 +11,7 @@ use crate::scene::Scene;
 use glam::{DVec3, Vec3A};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
 use std::time::Instant;
 
 /// Which estimators contribute direct light. `Mis` is the product; the others exist to test
@@ -87,6 +89,8 @@ pub fn render(
     let (w, h) = (camera.width, camera.height);
     let tiles_x = w.div_ceil(TILE);
     let tiles: Vec<(u32, u32)> = (0..tiles_x * h.div_ceil(TILE)).map(|t| ((t % tiles_x) * TILE, (t / tiles_x) * TILE)).collect();
+    let waves: Vec<Mutex<Wavefront>> =
+        (0..pool.current_num_threads()).map(|_| Mutex::new(Wavefront::new(scene, camera, backend, settings))).collect();
     let rays = AtomicU64::new(0);
     let non_finite = AtomicU64::new(0);
     let results: Vec<Vec<(u32, PixelSums)>> = pool.install(|| {
@@ -95,7 +99,10 @@ pub fn render(
             // One tile per job, so an idle thread can always steal the next tile.
             .with_max_len(1)
             .map(|&(x0, y0)| {
-                let tile = render_tile_for_cpu(scene, camera, backend, settings, x0, y0);
+                // Each worker keeps its wavefront's buffers from tile to tile: allocating them
+                // afresh per tile cost about 100 page faults and a regrowth of every buffer.
+                let mut wave = waves[rayon::current_thread_index().unwrap_or(0)].lock().unwrap_or_else(|e| e.into_inner());
+                let tile = render_tile_for_cpu(&mut wave, x0, y0);
                 rays.fetch_add(tile.rays, Ordering::Relaxed);
                 non_finite.fetch_add(tile.non_finite, Ordering::Relaxed);
                 progress(tile.pixels.len() as u64 * settings.spp as u64);
@@ -135,13 +142,13 @@ struct TileResult {
 /// baseline), chosen at run time so one binary runs everywhere. The copies compute the same
 /// bits: Rust never contracts a multiply and an add into an FMA, and every other operation is
 /// correctly rounded whatever its encoding.
-fn render_tile_for_cpu(scene: &Scene, camera: &Camera, backend: &dyn Backend, settings: &RenderSettings, x0: u32, y0: u32) -> TileResult {
+fn render_tile_for_cpu(wave: &mut Wavefront, x0: u32, y0: u32) -> TileResult {
     #[cfg(target_arch = "x86_64")]
     if let Some(copy) = isa::COPIES.iter().find(|copy| (copy.supported)()) {
         // SAFETY: the CPU has every feature this copy was compiled for.
-        return unsafe { (copy.render)(scene, camera, backend, settings, x0, y0) };
+        return unsafe { (copy.render)(wave, x0, y0) };
     }
-    render_tile(scene, camera, backend, settings, x0, y0)
+    render_tile(wave, x0, y0)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -151,7 +158,7 @@ mod isa {
     /// One compiled copy of `render_tile`. `render` may be called only where `supported()`.
     pub struct Copy {
         pub supported: fn() -> bool,
-        pub render: unsafe fn(&Scene, &Camera, &dyn Backend, &RenderSettings, u32, u32) -> TileResult,
+        pub render: unsafe fn(&mut Wavefront, u32, u32) -> TileResult,
     }
 
     /// A copy whose run-time check and compile-time features come from one list, so the
@@ -166,15 +173,8 @@ mod isa {
                 }
 
                 $(#[target_feature(enable = $feature)])+
-                pub unsafe fn render(
-                    scene: &Scene,
-                    camera: &Camera,
-                    backend: &dyn Backend,
-                    settings: &RenderSettings,
-                    x0: u32,
-                    y0: u32,
-                ) -> TileResult {
-                    render_tile(scene, camera, backend, settings, x0, y0)
+                pub unsafe fn render(wave: &mut Wavefront, x0: u32, y0: u32) -> TileResult {
+                    render_tile(wave, x0, y0)
                 }
             }
         };
@@ -191,11 +191,11 @@ mod isa {
 }
 
 #[inline(always)]
-fn render_tile(scene: &Scene, camera: &Camera, backend: &dyn Backend, settings: &RenderSettings, x0: u32, y0: u32) -> TileResult {
+fn render_tile(wave: &mut Wavefront, x0: u32, y0: u32) -> TileResult {
+    let (camera, settings) = (wave.camera, wave.settings);
     let pixels = crate::camera::pixels_in_blocks(x0..(x0 + TILE).min(camera.width), y0..(y0 + TILE).min(camera.height));
     let mut sums = vec![PixelSums::default(); pixels.len()];
     let per_pass = (WAVEFRONT_PATHS / pixels.len() as u32).clamp(1, settings.spp.max(1));
-    let mut wave = wavefront::Wavefront::new(scene, camera, backend, settings);
     let mut non_finite = 0;
     let mut first = 0;
     while first < settings.spp {
@@ -217,7 +217,7 @@ fn render_tile(scene: &Scene, camera: &Camera, backend: &dyn Backend, settings: 
         first += count;
     }
     let pixels = pixels.iter().zip(sums).map(|(&(x, y), s)| (y * camera.width + x, s)).collect();
-    TileResult { pixels, rays: wave.rays_traced, non_finite }
+    TileResult { pixels, rays: std::mem::take(&mut wave.rays_traced), non_finite }
 }
 
 #[cfg(all(test, target_arch = "x86_64"))]
@@ -243,12 +243,13 @@ mod tests {
             let job = crate::cli::prepare(&options, &crate::scene::load(&path).unwrap()).unwrap();
             let backend = crate::accel::build(BackendKind::Bvh, &job.scene.mesh(), BuildOptions::default()).unwrap();
             let (scene, camera, settings) = (&job.scene, &job.camera, &job.settings);
+            let mut wave = Wavefront::new(scene, camera, backend.as_ref(), settings);
             for (x0, y0) in [(0, 0), (16, 16)] {
-                let baseline = bits(&render_tile(scene, camera, backend.as_ref(), settings, x0, y0));
+                let baseline = bits(&render_tile(&mut wave, x0, y0));
                 let mut compared = 0;
                 for (index, copy) in isa::COPIES.iter().enumerate().filter(|(_, copy)| (copy.supported)()) {
                     // SAFETY: the CPU has this copy's features.
-                    let tile = unsafe { (copy.render)(scene, camera, backend.as_ref(), settings, x0, y0) };
+                    let tile = unsafe { (copy.render)(&mut wave, x0, y0) };
                     assert!(bits(&tile) == baseline, "{rel}: copy {index} of isa::COPIES differs");
                     compared += 1;
                 }

@@ -37,9 +37,9 @@ struct PathState {
 
 pub struct Wavefront<'a> {
     scene: &'a Scene,
-    camera: &'a Camera,
+    pub camera: &'a Camera,
     backend: &'a dyn Backend,
-    settings: &'a RenderSettings,
+    pub settings: &'a RenderSettings,
     paths: Vec<PathState>,
     /// `Rng::pixel_key` of each pixel of the current run.
     pixel_keys: Vec<u64>,
@@ -53,6 +53,7 @@ pub struct Wavefront<'a> {
     shadow_paths: Vec<u32>,
     shadow_values: Vec<Vec3A>,
     occluded: Vec<bool>,
+    radiance: Vec<Vec3A>,
     /// Rays traced so far, for the throughput report.
     pub rays_traced: u64,
 }
@@ -75,6 +76,7 @@ impl<'a> Wavefront<'a> {
             shadow_paths: Vec::new(),
             shadow_values: Vec::new(),
             occluded: Vec::new(),
+            radiance: Vec::new(),
             rays_traced: 0,
         }
     }
@@ -83,7 +85,7 @@ impl<'a> Wavefront<'a> {
     // Always inlined (as are the stages below), so each instruction-set copy of the tile
     // renderer in `integrator` compiles its own.
     #[inline(always)]
-    pub fn run(&mut self, pixels: &[(u32, u32)], samples: Range<u32>) -> Vec<Vec3A> {
+    pub fn run(&mut self, pixels: &[(u32, u32)], samples: Range<u32>) -> &[Vec3A] {
         let seed = self.settings.seed;
         self.paths.clear();
         self.rays.clear();
@@ -121,7 +123,9 @@ impl<'a> Wavefront<'a> {
         if !self.live.is_empty() {
             self.shade(max_depth + 1, false);
         }
-        self.paths.iter().map(|p| p.radiance).collect()
+        self.radiance.clear();
+        self.radiance.extend(self.paths.iter().map(|p| p.radiance));
+        &self.radiance
     }
 
     #[inline(always)]
