@@ -11,7 +11,8 @@
 //!   (outside → inside, relative IOR η = `eta`), `wo.z < 0` means it is leaving (1/η).
 //!
 //! # Contract
-//! The estimator weight of a sample is always `value / pdf.value()`.
+//! The estimator weight of a sample is `weight` = `value / pdf.value()`, given in closed form
+//! where it simplifies (as Mitsuba's `sample` returns it), so the integrator never divides.
 //! - Smooth lobes (diffuse, glossy): `value` = f·|cos θᵢ| and `pdf` = `Pdf::SolidAngle(p)`,
 //!   where p is the total density with which `sample` produces `wi` through its smooth lobes,
 //!   the probability of having chosen the smooth part included.
@@ -91,6 +92,8 @@ pub struct BsdfSample {
     /// f·|cos θᵢ| for smooth lobes; the reflectance or (scaled) transmittance factor for a
     /// specular lobe.
     pub value: Vec3A,
+    /// `value / pdf.value()`: what the path throughput is multiplied by.
+    pub weight: Vec3A,
     pub wi: Vec3A,
     /// `SolidAngle` for smooth lobes, `Discrete` for specular ones.
     pub pdf: Pdf,
@@ -305,7 +308,10 @@ impl Bsdf {
             return None;
         }
         match *self {
-            Bsdf::Lambertian { .. } => self.smooth_sample(wo, diffuse_direction(wo, u), DIFFUSE_REFLECTION),
+            // f·cos θᵢ over the cosine density is the albedo exactly.
+            Bsdf::Lambertian { albedo } => self
+                .smooth_sample(wo, diffuse_direction(wo, u), DIFFUSE_REFLECTION)
+                .map(|s| BsdfSample { weight: albedo, ..s }),
             Bsdf::Phong { exponent, p_glossy, .. } => {
                 if u_lobe < p_glossy {
                     self.smooth_sample(wo, phong_direction(wo, exponent, u), GLOSSY_REFLECTION)
@@ -315,13 +321,20 @@ impl Bsdf {
             }
             Bsdf::Mirror { reflectance } => Some(BsdfSample {
                 value: reflectance,
+                weight: reflectance,
                 wi: reflect(wo),
                 pdf: Pdf::Discrete(1.0),
                 lobes: SPECULAR_REFLECTION,
             }),
             Bsdf::DiffuseMirror { ks, p_specular, .. } => {
                 if u_lobe < p_specular {
-                    Some(BsdfSample { value: ks, wi: reflect(wo), pdf: Pdf::Discrete(p_specular), lobes: SPECULAR_REFLECTION })
+                    Some(BsdfSample {
+                        value: ks,
+                        weight: ks / p_specular,
+                        wi: reflect(wo),
+                        pdf: Pdf::Discrete(p_specular),
+                        lobes: SPECULAR_REFLECTION,
+                    })
                 } else {
                     self.smooth_sample(wo, diffuse_direction(wo, u), DIFFUSE_REFLECTION)
                 }
@@ -335,23 +348,39 @@ impl Bsdf {
     #[inline(always)]
     fn smooth_sample(&self, wo: Vec3A, wi: Vec3A, lobes: Lobes) -> Option<BsdfSample> {
         let pdf = self.pdf(wo, wi);
-        (pdf > 0.0).then(|| BsdfSample { value: self.eval(wo, wi), wi, pdf: Pdf::SolidAngle(pdf), lobes })
+        (pdf > 0.0).then(|| {
+            let value = self.eval(wo, wi);
+            BsdfSample { value, weight: value / pdf, wi, pdf: Pdf::SolidAngle(pdf), lobes }
+        })
     }
 }
 
 fn sample_dielectric(wo: Vec3A, eta: f32, u_lobe: f32) -> BsdfSample {
     // Index matched: there is no interface. Computing the refraction would bend wi by rounding.
     if eta == 1.0 {
-        return BsdfSample { value: Vec3A::ONE, wi: -wo, pdf: Pdf::Discrete(1.0), lobes: SPECULAR_TRANSMISSION };
+        return BsdfSample {
+            value: Vec3A::ONE,
+            weight: Vec3A::ONE,
+            wi: -wo,
+            pdf: Pdf::Discrete(1.0),
+            lobes: SPECULAR_TRANSMISSION,
+        };
     }
     let (f, cos_t, eta_ti) = fresnel_dielectric(wo.z, eta);
     if u_lobe < f {
-        return BsdfSample { value: Vec3A::splat(f), wi: reflect(wo), pdf: Pdf::Discrete(f), lobes: SPECULAR_REFLECTION };
+        return BsdfSample {
+            value: Vec3A::splat(f),
+            weight: Vec3A::ONE,
+            wi: reflect(wo),
+            pdf: Pdf::Discrete(f),
+            lobes: SPECULAR_REFLECTION,
+        };
     }
     // u_lobe ≥ F here, so 1 − F > 0. Snell keeps wi unit: its tangential part is η_ti·sin θᵢ.
     let t = 1.0 - f;
     BsdfSample {
         value: Vec3A::splat(t * eta_ti * eta_ti),
+        weight: Vec3A::splat(eta_ti * eta_ti),
         wi: Vec3A::new(-eta_ti * wo.x, -eta_ti * wo.y, cos_t),
         pdf: Pdf::Discrete(t),
         lobes: SPECULAR_TRANSMISSION,

@@ -209,6 +209,26 @@ fn samples_agree_with_eval_and_pdf() {
     assert!(checked > 50_000, "only {checked} smooth samples");
 }
 
+/// The closed-form weights (Lambertian albedo, delta factor over probability) are value/pdf.
+#[test]
+fn weights_are_value_over_pdf() {
+    let mut bsdfs = reflecting_bsdfs();
+    bsdfs.extend([Bsdf::dielectric(1.5), Bsdf::dielectric(0.8), Bsdf::dielectric(1.0)]);
+    let mut rng = Pcg32::new(15);
+    let mut checked = 0;
+    for bsdf in bsdfs {
+        for _ in 0..5_000 {
+            let wo = crate::sampling::square_to_uniform_sphere(rng.next_2d());
+            let Some(s) = bsdf.sample(wo, rng.next_f32(), rng.next_2d()) else { continue };
+            let quotient = s.value / s.pdf.value();
+            // A few roundings apart: the quotient's own division and the weight's.
+            assert!((s.weight - quotient).abs().max_element() <= 4e-7 * quotient.max_element(), "{bsdf:?} at {wo}: {s:?}");
+            checked += 1;
+        }
+    }
+    assert!(checked > 40_000, "only {checked} samples");
+}
+
 /// Two-sided shading: a back-side wo sees the BSDF mirrored in the tangent plane, and no smooth
 /// lobe transmits.
 #[test]
@@ -544,8 +564,7 @@ fn grazing_directions_are_finite() {
             for _ in 0..2_000 {
                 let Some(s) = bsdf.sample(wo, rng.next_f32(), rng.next_2d()) else { continue };
                 assert!(z != 0.0, "{bsdf:?}: a sample in the tangent plane");
-                let weight = s.value / s.pdf.value();
-                assert!(weight.is_finite() && s.pdf.value() > 0.0 && s.wi.is_finite(), "{bsdf:?} at z={z}: {s:?}");
+                assert!(s.weight.is_finite() && s.pdf.value() > 0.0 && s.wi.is_finite(), "{bsdf:?} at z={z}: {s:?}");
                 assert!(bsdf.eval(wo, s.wi).is_finite() && bsdf.pdf(wo, s.wi).is_finite());
             }
         }
@@ -568,7 +587,7 @@ fn bsdfs_that_skip_the_lobe_sample_ignore_it() {
             for u in [[0.1, 0.2], [0.7, 0.9]] {
                 let reference = bsdf.sample(wo, 0.0, u);
                 for u_lobe in [0.3, 0.999] {
-                    assert_eq!(bsdf.sample(wo, u_lobe, u).map(|s| (s.wi, s.value)), reference.map(|s| (s.wi, s.value)), "{bsdf:?}");
+                    assert_eq!(bsdf.sample(wo, u_lobe, u).map(|s| (s.wi, s.value, s.weight)), reference.map(|s| (s.wi, s.value, s.weight)), "{bsdf:?}");
                 }
             }
         }

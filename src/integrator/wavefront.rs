@@ -227,7 +227,7 @@ impl<'a> Wavefront<'a> {
             if !(bs.wi.z * wi.dot(ng) > 0.0) {
                 continue;
             }
-            state.throughput *= bs.value * (1.0 / bs.pdf.value());
+            state.throughput *= bs.weight;
             state.bsdf_pdf = bs.pdf;
             state.origin = it.p.p;
             next_rays.push(Ray { org: origins.towards(wi), tmin: 0.0, dir: wi, tmax: f32::INFINITY });
