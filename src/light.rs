@@ -239,9 +239,9 @@ fn point_sample(position: Vec3A, intensity: Vec3A, reference: Vec3A, q: f32, lig
     if !(dist2 > 0.0) {
         return None;
     }
-    let wi = d * dist2.sqrt().recip();
+    let inv_dist = dist2.sqrt().recip();
     // The light's position is exact: no offset.
-    Some(LightSample { radiance: intensity * dist2.recip(), wi, pdf: Pdf::Discrete(q), target: Some(position), light })
+    Some(LightSample { radiance: intensity * (inv_dist * inv_dist), wi: d * inv_dist, pdf: Pdf::Discrete(q), target: Some(position), light })
 }
 
 #[inline]

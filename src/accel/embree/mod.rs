@@ -129,24 +129,23 @@ fn query_flags(coherence: Coherence) -> u32 {
 }
 
 impl<const N: usize> RayLanes<N> {
-    /// `closed_start`: the scene's test accepts t == tnear (the robust one), so start one ulp on.
+    /// The first `rays.len()` (at most N) lanes. `closed_start`: the scene's test accepts
+    /// t == tnear (the robust one), so start one ulp on.
     #[inline]
-    fn set(&mut self, lane: usize, ray: &Ray, closed_start: bool) {
-        self.org_x[lane] = ray.org.x;
-        self.org_y[lane] = ray.org.y;
-        self.org_z[lane] = ray.org.z;
-        self.tnear[lane] = if closed_start { ray.tmin.next_up().max(f32::MIN_POSITIVE) } else { ray.tmin };
-        self.dir_x[lane] = ray.dir.x;
-        self.dir_y[lane] = ray.dir.y;
-        self.dir_z[lane] = ray.dir.z;
-        self.tfar[lane] = tfar(ray);
+    fn set(&mut self, rays: &[Ray], closed_start: bool) {
+        for (lane, ray) in rays.iter().enumerate() {
+            (self.org_x[lane], self.org_y[lane], self.org_z[lane]) = (ray.org.x, ray.org.y, ray.org.z);
+            (self.dir_x[lane], self.dir_y[lane], self.dir_z[lane]) = (ray.dir.x, ray.dir.y, ray.dir.z);
+            self.tnear[lane] = if closed_start { ray.tmin.next_up().max(f32::MIN_POSITIVE) } else { ray.tmin };
+            self.tfar[lane] = tfar(ray.tmax);
+        }
     }
 }
 
 /// Where Embree's segment ends for our open one (see the module docs).
 #[inline]
-fn tfar(ray: &Ray) -> f32 {
-    ray.tmax.next_down()
+fn tfar(tmax: f32) -> f32 {
+    tmax.next_down()
 }
 
 impl EmbreeBackend {
@@ -182,24 +181,20 @@ impl EmbreeBackend {
         let mut packet = RayHitPacket { ray: RayLanes::<N>::EMPTY, hit: HitLanes::EMPTY };
         let full = ValidMask::first(N);
         for (rays, hits) in rays.chunks(N).zip(hits.chunks_mut(N)) {
-            for (lane, ray) in rays.iter().enumerate() {
-                packet.ray.set(lane, ray, self.robust);
-                packet.hit.geom_id[lane] = INVALID_ID;
-            }
+            packet.ray.set(rays, self.robust);
+            // Embree writes the hit fields only on a hit, so a miss reads back as Hit::MISS
+            // without a branch (misses are frequent and unpredictable). One geometry, so
+            // primID is the triangle.
+            packet.hit.geom_id = [INVALID_ID; N];
+            packet.hit.prim_id = [Hit::MISS.prim; N];
+            packet.hit.u = [Hit::MISS.u; N];
+            packet.hit.v = [Hit::MISS.v; N];
             let valid = if rays.len() == N { &full } else { &ValidMask::first(rays.len()) };
             self.intersect_packet(&mut context, valid, &mut packet, coherence);
             for (lane, hit) in hits.iter_mut().enumerate() {
-                // One geometry, so geomID only tells hit from miss and primID is the triangle.
-                *hit = if packet.hit.geom_id[lane] == INVALID_ID {
-                    Hit::MISS
-                } else {
-                    Hit {
-                        t: packet.ray.tfar[lane],
-                        prim: packet.hit.prim_id[lane],
-                        u: packet.hit.u[lane],
-                        v: packet.hit.v[lane],
-                    }
-                };
+                let prim = packet.hit.prim_id[lane];
+                let t = if prim == Hit::MISS.prim { Hit::MISS.t } else { packet.ray.tfar[lane] };
+                *hit = Hit { t, prim, u: packet.hit.u[lane], v: packet.hit.v[lane] };
             }
         }
     }
@@ -211,9 +206,7 @@ impl EmbreeBackend {
         let mut packet = RayPacket(RayLanes::<N>::EMPTY);
         let full = ValidMask::first(N);
         for (rays, occluded) in rays.chunks(N).zip(occluded.chunks_mut(N)) {
-            for (lane, ray) in rays.iter().enumerate() {
-                packet.0.set(lane, ray, self.robust);
-            }
+            packet.0.set(rays, self.robust);
             let ends = packet.0.tfar;
             let valid = if rays.len() == N { &full } else { &ValidMask::first(rays.len()) };
             self.occluded_packet(&mut context, valid, &mut packet);
