@@ -153,7 +153,7 @@ fn a_single_light_needs_no_selection() {
 #[test]
 fn collections_that_skip_a_sample_dimension_ignore_it() {
     let x = Vec3A::new(-0.2, 0.3, 0.1);
-    let delta_only: Vec<Light> = lights().into_iter().filter(|l| is_delta(l)).collect();
+    let delta_only: Vec<Light> = lights().into_iter().filter(is_delta).collect();
     for (lights, name) in [(delta_only.clone(), "delta lights"), (delta_only[..1].to_vec(), "one point light")] {
         let lc = LightCollection::new(lights, 5, LightSelect::Power, 4.0);
         assert!(!lc.uses_point_sample(), "{name}");
