@@ -66,12 +66,16 @@ pub fn write(film: &Film, path: &Path, exposure: f32) -> Result<(), Error> {
 }
 
 fn write_exr(film: &Film, path: &Path) -> Result<(), String> {
+    use exr::prelude::*;
     let w = film.width as usize;
-    exr::prelude::write_rgb_file(path, w, film.height as usize, |x, y| {
+    let channels = SpecificChannels::rgb(|Vec2(x, y): Vec2<usize>| {
         let m = film.mean[y * w + x];
         (m.x, m.y, m.z)
-    })
-    .map_err(|e| e.to_string())
+    });
+    // Increasing, not the default unspecified order: the tiles are compressed in parallel and
+    // would otherwise be stored as they finish, so the same image gave different files.
+    let encoding = Encoding { line_order: LineOrder::Increasing, ..Encoding::FAST_LOSSLESS };
+    Image::from_encoded_channels((w, film.height as usize), encoding, channels).write().to_file(path).map_err(|e| e.to_string())
 }
 
 fn write_png(film: &Film, path: &Path, exposure: f32) -> Result<(), String> {
@@ -119,6 +123,27 @@ mod tests {
         // 0.25 linear is 137 in sRGB; 1.5 clamps to 255.
         assert_eq!(img.get_pixel(0, 0).0, [137, 255, 0]);
         assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 2, "no temporary files left");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn the_same_image_gives_the_same_exr_bytes() {
+        // Many tiles, some flat (quick to compress) and some noisy, so parallel compression
+        // finishes them out of order.
+        let (width, height) = (512, 320);
+        let mean = (0..width * height)
+            .map(|i| if (i % width / 64 + i / width / 64) % 2 == 0 { Vec3A::ONE } else { Vec3A::splat((i as f32 * 0.37).sin()) })
+            .collect();
+        let film = Film { width, height, variance_of_mean: vec![Vec3A::ZERO; (width * height) as usize], mean };
+        let dir = std::env::temp_dir().join(format!("fastpt-film-bytes-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("a.exr");
+        let bytes = |_: u32| {
+            write(&film, &path, 0.0).unwrap();
+            std::fs::read(&path).unwrap()
+        };
+        let first = bytes(0);
+        assert!((1..8).all(|i| bytes(i) == first), "EXR bytes differ between writes of one image");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
