@@ -130,7 +130,7 @@ impl<'a> Wavefront<'a> {
 
     #[inline(always)]
     fn trace_rays(&mut self, coherence: Coherence) {
-        self.hits.clear();
+        // The backend writes every slot, so only new ones need a value.
         self.hits.resize(self.rays.len(), Hit::MISS);
         self.backend.intersect(&self.rays, &mut self.hits, coherence);
         self.rays_traced += self.rays.len() as u64;
@@ -237,7 +237,6 @@ impl<'a> Wavefront<'a> {
 
     #[inline(always)]
     fn trace_shadows(&mut self) {
-        self.occluded.clear();
         self.occluded.resize(self.shadow_rays.len(), false);
         self.backend.occluded(&self.shadow_rays, &mut self.occluded);
         self.rays_traced += self.shadow_rays.len() as u64;
