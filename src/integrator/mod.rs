@@ -200,10 +200,11 @@ fn render_tile(wave: &mut Wavefront, x0: u32, y0: u32) -> TileResult {
     let mut first = 0;
     while first < settings.spp {
         let count = per_pass.min(settings.spp - first);
-        let radiance = wave.run(&pixels, first..first + count);
-        // Paths are sample-major, so each pixel adds its samples in increasing order.
-        for one_sample in radiance.chunks(pixels.len()) {
-            for (s, l) in sums.iter_mut().zip(one_sample) {
+        let mut radiance = wave.run(&pixels, first..first + count);
+        // Paths are sample-major, so each pixel adds its samples in increasing order. Zip asks
+        // `sums` first, so each pass stops at the end of one sample without consuming the next.
+        for _ in 0..count {
+            for (s, l) in sums.iter_mut().zip(radiance.by_ref()) {
                 let l = if l.is_finite() {
                     l.as_dvec3()
                 } else {

@@ -53,7 +53,6 @@ pub struct Wavefront<'a> {
     shadow_paths: Vec<u32>,
     shadow_values: Vec<Vec3A>,
     occluded: Vec<bool>,
-    radiance: Vec<Vec3A>,
     /// Rays traced so far, for the throughput report.
     pub rays_traced: u64,
 }
@@ -76,7 +75,6 @@ impl<'a> Wavefront<'a> {
             shadow_paths: Vec::new(),
             shadow_values: Vec::new(),
             occluded: Vec::new(),
-            radiance: Vec::new(),
             rays_traced: 0,
         }
     }
@@ -85,7 +83,7 @@ impl<'a> Wavefront<'a> {
     // Always inlined (as are the stages below), so each instruction-set copy of the tile
     // renderer in `integrator` compiles its own.
     #[inline(always)]
-    pub fn run(&mut self, pixels: &[(u32, u32)], samples: Range<u32>) -> &[Vec3A] {
+    pub fn run(&mut self, pixels: &[(u32, u32)], samples: Range<u32>) -> impl Iterator<Item = Vec3A> + '_ {
         let seed = self.settings.seed;
         self.paths.clear();
         self.rays.clear();
@@ -123,9 +121,7 @@ impl<'a> Wavefront<'a> {
         if !self.live.is_empty() {
             self.shade(max_depth + 1, false);
         }
-        self.radiance.clear();
-        self.radiance.extend(self.paths.iter().map(|p| p.radiance));
-        &self.radiance
+        self.paths.iter().map(|p| p.radiance)
     }
 
     #[inline(always)]
