@@ -4,9 +4,11 @@
 use crate::accel::{self, BackendKind, BuildOptions, Quality};
 use crate::camera::{frame_bounds, Camera, CameraDesc};
 use crate::error::Error;
-use crate::film;
+use crate::adaptive::{self, Adaptive};
+use crate::film::{self, Aov, Film};
 use crate::integrator::{self, RenderSettings, RenderStats, Strategy};
 use crate::light::LightSelect;
+use crate::progress;
 use crate::scene::{self, DirLight, ExtraLights, PointLight, Scene, SceneDesc, SpotLight};
 use clap::Parser;
 use glam::Vec3A;
@@ -55,9 +57,30 @@ pub struct Options {
     /// Ray-tracing backend.
     #[arg(long, value_enum, default_value_t = BackendKind::DEFAULT)]
     pub backend: BackendKind,
-    /// Samples per pixel [default: 16].
+    /// Samples per pixel; with --time or --target-error the most any pixel takes [default: 16;
+    /// 4096 with --target-error; unbounded with --time alone].
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     pub spp: Option<u32>,
+    /// Render-time budget in seconds. It counts the rendering passes only: loading the scene
+    /// and building the acceleration structure come first and are reported separately. Passes
+    /// stop when the next would not fit, so every pixel ends with the same spp (or, with
+    /// --target-error, its own).
+    #[arg(long, value_parser = parse_positive::<f64>)]
+    pub time: Option<f64>,
+    /// Adaptive sampling: each pixel stops once its estimated relative standard error is at
+    /// most this (see the README for the exact rule).
+    #[arg(long, value_parser = parse_positive::<f32>)]
+    pub target_error: Option<f32>,
+    /// With --target-error: radiance below which errors count as absolute [default: 0.1].
+    #[arg(long, value_parser = parse_positive::<f32>)]
+    pub error_floor: Option<f32>,
+    /// With --target-error: samples every pixel takes before its first check [default: 32].
+    #[arg(long, value_parser = clap::value_parser!(u32).range(8..))]
+    pub min_spp: Option<u32>,
+    /// Extra EXR layers, comma-separated: `variance` (standard error per channel, layer
+    /// `stderr`) and `spp` (samples per pixel); `none` for RGB alone [default: variance,spp].
+    #[arg(long, value_parser = parse_aovs)]
+    pub aov: Option<AovList>,
     /// Scattering vertices per path, each with a light sample: 0 = emitted only, 1 = direct [default: 8].
     #[arg(long)]
     pub max_depth: Option<u32>,
@@ -141,6 +164,31 @@ fn parse_vec3(s: &str) -> Result<Vec3A, String> {
     parse_numbers::<3>(s).map(Vec3A::from)
 }
 
+fn parse_positive<T: std::str::FromStr + PartialOrd + Default + Copy + Into<f64>>(s: &str) -> Result<T, String> {
+    match s.trim().parse::<T>() {
+        Ok(v) if v > T::default() && v.into().is_finite() => Ok(v),
+        _ => Err(format!("`{s}` is not a positive number")),
+    }
+}
+
+/// The `--aov` list.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct AovList(pub Vec<Aov>);
+
+fn parse_aovs(s: &str) -> Result<AovList, String> {
+    if s.trim() == "none" {
+        return Ok(AovList(Vec::new()));
+    }
+    let mut aovs = Vec::new();
+    for name in s.split(',') {
+        let aov = <Aov as clap::ValueEnum>::from_str(name.trim(), false).map_err(|_| format!("unknown AOV `{name}`: use variance, spp or none"))?;
+        if !aovs.contains(&aov) {
+            aovs.push(aov);
+        }
+    }
+    Ok(AovList(aovs))
+}
+
 fn parse_finite(s: &str) -> Result<f32, String> {
     parse_numbers::<1>(s).map(|[v]| v)
 }
@@ -189,23 +237,50 @@ pub struct Job {
     pub scene: Scene,
     pub camera: Camera,
     pub settings: RenderSettings,
+    pub aovs: Vec<Aov>,
 }
 
 /// Resolves the settings and compiles the scene; warnings go to stderr.
 pub fn prepare(options: &Options, desc: &SceneDesc) -> Result<Job, Error> {
     let file = &desc.file;
     let render = &file.render;
+    let time = options.time.or(render.time);
+    let adaptive = options.target_error.or(render.target_error).map(|target_error| Adaptive {
+        target_error,
+        error_floor: options.error_floor.or(render.error_floor).unwrap_or(adaptive::DEFAULT_ERROR_FLOOR),
+        min_spp: options.min_spp.or(render.min_spp).unwrap_or(adaptive::DEFAULT_MIN_SPP),
+    });
+    let default_spp = match (&adaptive, time) {
+        (Some(_), _) => 4096,
+        (None, Some(_)) => u32::MAX,
+        (None, None) => 16,
+    };
     let settings = RenderSettings {
-        spp: options.spp.or(render.spp).unwrap_or(16),
+        spp: options.spp.or(render.spp).unwrap_or(default_spp),
         max_depth: options.max_depth.or(render.max_depth).unwrap_or(8),
         rr_depth: options.rr_depth.or(render.rr_depth).unwrap_or(3),
         seed: options.seed.or(render.seed).unwrap_or(0),
         strategy: options.strategy,
         threads: options.threads.map(|t| t as usize),
+        time,
+        adaptive,
     };
     if settings.spp == 0 {
         return Err(Error::msg("spp must be at least 1"));
     }
+    if let Some(a) = &settings.adaptive {
+        let valid = |v: f32| v.is_finite() && v > 0.0;
+        if !valid(a.target_error) || !valid(a.error_floor) || a.min_spp < 8 {
+            return Err(Error::msg("target-error and error-floor must be positive and min-spp at least 8"));
+        }
+        if a.min_spp > settings.spp {
+            return Err(Error::msg(format!("min-spp ({}) is more than spp ({})", a.min_spp, settings.spp)));
+        }
+    }
+    if settings.time.is_some_and(|t| !(t.is_finite() && t > 0.0)) {
+        return Err(Error::msg("time must be a positive number of seconds"));
+    }
+    let aovs = options.aov.clone().map_or_else(|| vec![Aov::Variance, Aov::Spp], |list| list.0);
     let light_select = options.light_select.or(render.light_select).unwrap_or_default();
     let extra = ExtraLights {
         point_lights: [&file.point_light[..], &options.point_light[..]].concat(),
@@ -236,16 +311,22 @@ pub fn prepare(options: &Options, desc: &SceneDesc) -> Result<Job, Error> {
     };
     let camera = Camera::new(&desc_camera, width, height)
         .ok_or_else(|| Error::msg("degenerate camera: the eye is on the look-at point or up is parallel to the view"))?;
-    Ok(Job { scene, camera, settings })
+    Ok(Job { scene, camera, settings, aovs })
 }
 
-pub fn summary(camera: &Camera, spp: u32, stats: &RenderStats) -> String {
+/// The end-of-render line: size, samples, passes and rates.
+pub fn summary(film: &Film, stats: &RenderStats) -> String {
+    let (lo, hi) = film.spp.iter().fold((u32::MAX, 0), |(lo, hi), &n| (lo.min(n), hi.max(n)));
+    let spp = if lo == hi {
+        format!("{hi} spp")
+    } else {
+        format!("{lo}-{hi} spp (mean {:.1})", stats.samples as f64 / film.spp.len() as f64)
+    };
     format!(
-        "{}x{}, {} spp, {:.3} s, {:.2} Msamples/s, {:.2} Mrays/s, {} non-finite",
-        camera.width,
-        camera.height,
-        spp,
-        stats.seconds,
+        "{}x{}, {spp}, {} passes, {:.2} Msamples/s, {:.2} Mrays/s, {} non-finite",
+        film.width,
+        film.height,
+        stats.passes,
         stats.samples as f64 / stats.seconds / 1e6,
         stats.rays as f64 / stats.seconds / 1e6,
         stats.non_finite
@@ -261,20 +342,29 @@ fn backend_versions() -> Vec<String> {
     ]
 }
 
-fn load_job(options: &Options) -> Result<(Job, Box<dyn accel::Backend>, f64), Error> {
+/// Seconds spent loading (parsing and compiling) the scene and building its backend.
+struct Setup {
+    load: f64,
+    build: f64,
+}
+
+fn load_job(options: &Options) -> Result<(Job, Box<dyn accel::Backend>, Setup), Error> {
     let scene_path = options.scene.as_ref().ok_or_else(|| Error::msg("no scene given"))?;
+    let load_start = Instant::now();
     let desc = scene::load(scene_path)?;
     let job = prepare(options, &desc)?;
+    let load = load_start.elapsed().as_secs_f64();
     let build_options = BuildOptions { robust: options.robust, quality: options.embree_quality };
     let build_start = Instant::now();
     let backend = accel::build(options.backend, &job.scene.mesh(), build_options)?;
-    Ok((job, backend, build_start.elapsed().as_secs_f64()))
+    Ok((job, backend, Setup { load, build: build_start.elapsed().as_secs_f64() }))
 }
 
 fn bench(options: &Options, rays: usize, rounds: u32) -> Result<(), Error> {
     use crate::bench::*;
     use crate::accel::Coherence;
-    let (job, backend, build_seconds) = load_job(options)?;
+    let (job, backend, setup) = load_job(options)?;
+    let build_seconds = setup.build;
     let pool = integrator::thread_pool(options.threads.map(|t| t as usize))?;
     println!("fastpt {} bench: {}", env!("CARGO_PKG_VERSION"), backend.describe());
     println!("scene {}: {} triangles, build {build_seconds:.3} s, {} threads", options.scene.as_ref().map_or(String::new(), |p| p.display().to_string()), job.scene.triangles.len(), pool.current_num_threads());
@@ -292,8 +382,8 @@ fn bench(options: &Options, rays: usize, rounds: u32) -> Result<(), Error> {
     println!("closest hit, camera:     {:8.2} Mrays/s", rate(camera.len(), t));
     let mut last = None;
     let t = median_seconds(rounds, || last = Some(integrator::render(&job.scene, &job.camera, b, &job.settings, &|_| {})));
-    let (_, stats) = last.expect("at least one round")?;
-    println!("render: {} (median of {rounds}: {t:.3} s)", summary(&job.camera, job.settings.spp, &stats));
+    let (film, stats) = last.expect("at least one round")?;
+    println!("render: {} (median of {rounds}: {t:.3} s)", summary(&film, &stats));
     Ok(())
 }
 
@@ -312,22 +402,20 @@ fn run(options: &Options) -> Result<(), Error> {
         PathBuf::from(scene_path.file_stem().unwrap_or_default()).with_extension("exr")
     });
     film::check_writable(&output)?;
-    let (job, backend, build_seconds) = load_job(options)?;
-    let total = job.camera.width as u64 * job.camera.height as u64 * job.settings.spp as u64;
-    let bar = if options.quiet || !std::io::stderr().is_terminal() {
-        indicatif::ProgressBar::hidden()
-    } else {
-        let bar = indicatif::ProgressBar::new(total);
-        bar.set_style(
-            indicatif::ProgressStyle::with_template("{bar:40} {percent:>3}% {human_pos}/{human_len} samples, {per_sec}, ETA {eta}")
-                .expect("a valid progress template"),
-        );
-        bar
-    };
-    let (film, stats) = integrator::render(&job.scene, &job.camera, backend.as_ref(), &job.settings, &|n| bar.inc(n))?;
-    bar.finish_and_clear();
-    film::write(&film, &output, options.exposure)?;
-    println!("{} (build {:.3} s, {})", summary(&job.camera, job.settings.spp, &stats), build_seconds, backend.describe());
+    let (job, backend, setup) = load_job(options)?;
+    let pixels = job.camera.width as u64 * job.camera.height as u64;
+    let bar = progress::Bar::new(&job.settings, pixels, !options.quiet && std::io::stderr().is_terminal());
+    let (film, stats) = integrator::render(&job.scene, &job.camera, backend.as_ref(), &job.settings, &|event| bar.update(event))?;
+    bar.finish();
+    film::write(&film, &output, options.exposure, &job.aovs)?;
+    println!(
+        "{} (load {:.3} s, build {:.3} s, render {:.3} s, {})",
+        summary(&film, &stats),
+        setup.load,
+        setup.build,
+        stats.seconds,
+        backend.describe()
+    );
     Ok(())
 }
 

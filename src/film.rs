@@ -1,11 +1,177 @@
-//! The film: per-pixel means and their variances, and atomic EXR/PNG output.
+//! The film: per-pixel sample sums while rendering (`Accumulator`), the finished image with
+//! its per-pixel standard error and sample count (`Film`), and atomic EXR/PNG output.
 
 use crate::error::Error;
 use crate::material::linear_to_srgb;
-use glam::Vec3A;
+use glam::{DVec3, Vec3A};
 use std::path::{Path, PathBuf};
 
-/// A rendered image: per-pixel mean radiance and the estimated variance of that mean.
+/// Every `DECISION_EVERY`-th sample of a pixel (indices ≡ 0 modulo it) goes to the decision
+/// buffer, which adaptive sampling alone reads to decide when a pixel stops; the others form
+/// the estimate buffer. An adaptive image averages only the estimate buffer, whose samples
+/// never influenced their own count, so stopping cannot bias it (Kirk and Arvo 1991).
+pub const DECISION_EVERY: u32 = 4;
+
+/// Running sums of one buffer's samples, in f64 so a long render loses no precision.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Moments {
+    pub count: u32,
+    pub sum: DVec3,
+    pub sum_sq: DVec3,
+    /// Sums of cubes and fourth powers, for the kurtosis that says how far the variance
+    /// estimate itself can be trusted.
+    pub sum_cube: DVec3,
+    pub sum_fourth: DVec3,
+}
+
+impl Moments {
+    #[inline]
+    fn add(&mut self, l: DVec3) {
+        let sq = l * l;
+        self.count += 1;
+        self.sum += l;
+        self.sum_sq += sq;
+        self.sum_cube += sq * l;
+        self.sum_fourth += sq * sq;
+    }
+
+    /// The fourth central moment per channel (the plug-in estimate).
+    pub fn fourth_central_moment(&self) -> DVec3 {
+        if self.count == 0 {
+            return DVec3::ZERO;
+        }
+        let n = self.count as f64;
+        let (m, m2, m3, m4) = (self.sum / n, self.sum_sq / n, self.sum_cube / n, self.sum_fourth / n);
+        (m4 - 4.0 * m * m3 + 6.0 * m * m * m2 - 3.0 * m * m * m * m).max(DVec3::ZERO)
+    }
+
+    pub fn mean(&self) -> DVec3 {
+        if self.count == 0 { DVec3::ZERO } else { self.sum / self.count as f64 }
+    }
+
+    /// The unbiased sample variance per channel (zero below two samples).
+    pub fn variance(&self) -> DVec3 {
+        if self.count < 2 {
+            return DVec3::ZERO;
+        }
+        let n = self.count as f64;
+        ((self.sum_sq - self.sum * self.sum / n) / (n - 1.0)).max(DVec3::ZERO)
+    }
+
+    fn merged(&self, other: &Moments) -> Moments {
+        Moments {
+            count: self.count + other.count,
+            sum: self.sum + other.sum,
+            sum_sq: self.sum_sq + other.sum_sq,
+            sum_cube: self.sum_cube + other.sum_cube,
+            sum_fourth: self.sum_fourth + other.sum_fourth,
+        }
+    }
+}
+
+/// One pixel's samples so far, split into the decision and estimate buffers. Samples are
+/// added in index order, so the sums depend only on which samples were taken, never on how
+/// they were grouped into passes or tiles.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PixelSums {
+    pub decision: Moments,
+    pub estimate: Moments,
+}
+
+impl PixelSums {
+    /// Samples taken so far, which is also the index of the next one.
+    #[inline]
+    pub fn count(&self) -> u32 {
+        self.decision.count + self.estimate.count
+    }
+
+    /// Adds the next sample (index `count()`); a non-finite value counts as zero and returns
+    /// false.
+    #[inline]
+    pub fn add(&mut self, l: Vec3A) -> bool {
+        let finite = l.is_finite();
+        let l = if finite { l.as_dvec3() } else { DVec3::ZERO };
+        if self.count() % DECISION_EVERY == 0 {
+            self.decision.add(l);
+        } else {
+            self.estimate.add(l);
+        }
+        finite
+    }
+}
+
+/// Which samples an image averages.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Estimator {
+    /// Every sample: for renders whose sample counts did not depend on the samples.
+    AllSamples,
+    /// The estimate buffer alone: for adaptive renders (see `DECISION_EVERY`).
+    EstimateBuffer,
+}
+
+/// The per-pixel sums of a render in progress, row-major.
+#[derive(Clone, Debug)]
+pub struct Accumulator {
+    pub width: u32,
+    pub height: u32,
+    pub pixels: Vec<PixelSums>,
+}
+
+impl Accumulator {
+    pub fn new(width: u32, height: u32) -> Accumulator {
+        Accumulator { width, height, pixels: vec![PixelSums::default(); width as usize * height as usize] }
+    }
+
+    /// The image so far: per pixel the mean of `estimator`'s samples, its squared standard
+    /// error and the number of samples taken. The squared standard error is the per-sample
+    /// variance pooled over the pixel's 3×3 neighbourhood (`pooled_variance`), divided by the
+    /// pixel's own count.
+    pub fn film(&self, estimator: Estimator) -> Film {
+        let moments: Vec<Moments> = self
+            .pixels
+            .iter()
+            .map(|p| match estimator {
+                Estimator::AllSamples => p.decision.merged(&p.estimate),
+                Estimator::EstimateBuffer => p.estimate,
+            })
+            .collect();
+        let variance = pooled_variance(self.width, self.height, &moments);
+        Film {
+            width: self.width,
+            height: self.height,
+            mean: moments.iter().map(|m| m.mean().as_vec3().into()).collect(),
+            variance_of_mean: moments.iter().zip(&variance).map(|(m, v)| (*v / m.count.max(1) as f64).as_vec3().into()).collect(),
+            spp: self.pixels.iter().map(PixelSums::count).collect(),
+        }
+    }
+}
+
+/// Each pixel's per-sample variance averaged over its 3×3 neighbourhood (those of its
+/// neighbours inside the image). A pixel's own variance estimate is unreliable at low counts
+/// where radiance is heavy-tailed: a pixel whose rare bright paths have not shown up yet has
+/// both a low mean and a low variance, so its own standard error would be far too small just
+/// when its error is large. Neighbours see the same light paths with independent samples;
+/// pooling measured 95% of normalized errors within ±2 (2 pixels per 1000 beyond 5) where the
+/// pixel's own variance gave 90% (see docs/TRADEOFF.md).
+pub fn pooled_variance(width: u32, height: u32, moments: &[Moments]) -> Vec<DVec3> {
+    pooled(width, height, &moments.iter().map(Moments::variance).collect::<Vec<_>>())
+}
+
+/// Each pixel's `values` averaged over its 3×3 neighbourhood inside the image.
+pub fn pooled(width: u32, height: u32, own: &[DVec3]) -> Vec<DVec3> {
+    let (w, h) = (width as usize, height as usize);
+    (0..w * h)
+        .map(|i| {
+            let (x, y) = (i % w, i / w);
+            let (xs, ys) = (x.saturating_sub(1)..(x + 2).min(w), y.saturating_sub(1)..(y + 2).min(h));
+            let count = (xs.len() * ys.len()) as f64;
+            ys.flat_map(|ny| xs.clone().map(move |nx| ny * w + nx)).map(|j| own[j]).sum::<DVec3>() / count
+        })
+        .collect()
+}
+
+/// A rendered image: per-pixel mean radiance, the estimated variance of that mean, and the
+/// number of samples the pixel took.
 #[derive(Clone, Debug)]
 pub struct Film {
     pub width: u32,
@@ -13,6 +179,18 @@ pub struct Film {
     pub mean: Vec<Vec3A>,
     /// Sample variance / sample count, per channel: the squared standard error of `mean`.
     pub variance_of_mean: Vec<Vec3A>,
+    /// Samples taken per pixel (for adaptive renders, the decision buffer's included).
+    pub spp: Vec<u32>,
+}
+
+/// Extra EXR layers beside the RGB radiance.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, clap::ValueEnum, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Aov {
+    /// The standard error of each pixel's mean, per channel: layer `stderr` (`stderr.R`, `.G`, `.B`).
+    Variance,
+    /// Samples taken per pixel: layer `spp` (channel `spp.Y`).
+    Spp,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -33,9 +211,19 @@ impl Format {
 
 /// A sibling temporary file: writes go there and are renamed into place, so a failed or
 /// interrupted write never leaves a partial output.
-fn temp_path(path: &Path) -> PathBuf {
+pub fn temp_path(path: &Path) -> PathBuf {
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
+}
+
+/// Writes through `write` to a temporary sibling of `path`, then renames it into place; on any
+/// failure the temporary file is removed and the error names `path`.
+pub fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<(), String>) -> Result<(), Error> {
+    let temp = temp_path(path);
+    write(&temp).and_then(|()| std::fs::rename(&temp, path).map_err(|e| e.to_string())).map_err(|e| {
+        let _ = std::fs::remove_file(&temp);
+        Error::at(path, format!("cannot write output: {e}"))
+    })
 }
 
 /// Fails early, before a long render, if `path` cannot be written.
@@ -50,32 +238,36 @@ pub fn check_writable(path: &Path) -> Result<Format, Error> {
     Ok(format)
 }
 
-/// Writes `film` by extension: `.exr` linear float RGB, `.png` sRGB 8-bit scaled by 2^exposure.
-pub fn write(film: &Film, path: &Path, exposure: f32) -> Result<(), Error> {
+/// Writes `film` by extension: `.exr` linear float RGB plus the `aovs` layers, `.png` sRGB
+/// 8-bit scaled by 2^exposure.
+pub fn write(film: &Film, path: &Path, exposure: f32, aovs: &[Aov]) -> Result<(), Error> {
     let format = Format::from_path(path)?;
-    let temp = temp_path(path);
-    let result = match format {
-        Format::Exr => write_exr(film, &temp),
-        Format::Png => write_png(film, &temp, exposure),
-    }
-    .and_then(|()| std::fs::rename(&temp, path).map_err(|e| e.to_string()));
-    result.map_err(|e| {
-        let _ = std::fs::remove_file(&temp);
-        Error::at(path, format!("cannot write output: {e}"))
+    write_atomically(path, |temp| match format {
+        Format::Exr => write_exr(film, temp, aovs),
+        Format::Png => write_png(film, temp, exposure),
     })
 }
 
-fn write_exr(film: &Film, path: &Path) -> Result<(), String> {
+fn write_exr(film: &Film, path: &Path, aovs: &[Aov]) -> Result<(), String> {
     use exr::prelude::*;
-    let w = film.width as usize;
-    let channels = SpecificChannels::rgb(|Vec2(x, y): Vec2<usize>| {
-        let m = film.mean[y * w + x];
-        (m.x, m.y, m.z)
-    });
+    let plane = |name: &str, values: Vec<f32>| AnyChannel::new(name, FlatSamples::F32(values));
+    let rgb = |prefix: &str, pixels: &[Vec3A], f: fn(f32) -> f32| -> Vec<AnyChannel<FlatSamples>> {
+        ["R", "G", "B"].iter().enumerate().map(|(c, channel)| plane(&format!("{prefix}{channel}"), pixels.iter().map(|p| f(p[c])).collect())).collect()
+    };
+    let mut channels: SmallVec<[AnyChannel<FlatSamples>; 4]> = rgb("", &film.mean, |v| v).into();
+    for aov in aovs {
+        match aov {
+            Aov::Variance => channels.extend(rgb("stderr.", &film.variance_of_mean, f32::sqrt)),
+            // Exact in f32 up to 2^24 samples.
+            Aov::Spp => channels.push(plane("spp.Y", film.spp.iter().map(|&n| n as f32).collect())),
+        }
+    }
     // Increasing, not the default unspecified order: the tiles are compressed in parallel and
     // would otherwise be stored as they finish, so the same image gave different files.
     let encoding = Encoding { line_order: LineOrder::Increasing, ..Encoding::FAST_LOSSLESS };
-    Image::from_encoded_channels((w, film.height as usize), encoding, channels).write().to_file(path).map_err(|e| e.to_string())
+    let size = (film.width as usize, film.height as usize);
+    let layer = Layer::new(size, LayerAttributes::default(), encoding, AnyChannels::sort(channels));
+    Image::from_layer(layer).write().to_file(path).map_err(|e| e.to_string())
 }
 
 fn write_png(film: &Film, path: &Path, exposure: f32) -> Result<(), String> {
@@ -86,17 +278,30 @@ fn write_png(film: &Film, path: &Path, exposure: f32) -> Result<(), String> {
         .map_err(|e| e.to_string())
 }
 
-/// Reads an EXR's RGB channels as written by `write` (for tests and comparisons).
-pub fn read_exr(path: &Path) -> Result<(u32, u32, Vec<Vec3A>), crate::error::Error> {
+/// Reads the channels of an EXR's first layer by name, each row-major.
+pub fn read_exr_channels(path: &Path) -> Result<(u32, u32, Vec<(String, Vec<f32>)>), Error> {
     use exr::prelude::*;
-    let image = read_first_rgba_layer_from_file(
-        path,
-        |resolution, _| (resolution.width(), vec![Vec3A::ZERO; resolution.width() * resolution.height()]),
-        |(w, pixels), pos, (r, g, b, _a): (f32, f32, f32, f32)| pixels[pos.y() * *w + pos.x()] = Vec3A::new(r, g, b),
-    )
-    .map_err(|e| crate::error::Error::at(path, format!("cannot read EXR: {e}")))?;
+    let image = read().no_deep_data().largest_resolution_level().all_channels().first_valid_layer().all_attributes().from_file(path)
+        .map_err(|e| crate::error::Error::at(path, format!("cannot read EXR: {e}")))?;
     let size = image.layer_data.size;
-    Ok((size.width() as u32, size.height() as u32, image.layer_data.channel_data.pixels.1))
+    let channels = image.layer_data.channel_data.list.iter().map(|c| (c.name.to_string(), c.sample_data.values_as_f32().collect())).collect();
+    Ok((size.width() as u32, size.height() as u32, channels))
+}
+
+/// Reads an EXR's RGB channels, or the `prefix` layer's (`"stderr."`), as written by `write`.
+pub fn read_exr_rgb(path: &Path, prefix: &str) -> Result<(u32, u32, Vec<Vec3A>), Error> {
+    let (w, h, channels) = read_exr_channels(path)?;
+    let plane = |c: &str| {
+        let name = format!("{prefix}{c}");
+        channels.iter().find(|(n, _)| *n == name).map(|(_, v)| v).ok_or_else(|| Error::at(path, format!("no channel `{name}`")))
+    };
+    let (r, g, b) = (plane("R")?, plane("G")?, plane("B")?);
+    Ok((w, h, (0..r.len()).map(|i| Vec3A::new(r[i], g[i], b[i])).collect()))
+}
+
+/// Reads an EXR's RGB channels as written by `write` (for tests and comparisons).
+pub fn read_exr(path: &Path) -> Result<(u32, u32, Vec<Vec3A>), Error> {
+    read_exr_rgb(path, "")
 }
 
 #[cfg(test)]
@@ -105,20 +310,30 @@ mod tests {
 
     fn film() -> Film {
         let mean = vec![Vec3A::new(0.25, 1.5, 0.0), Vec3A::new(0.0, 0.5, 2.0), Vec3A::ONE, Vec3A::ZERO];
-        Film { width: 2, height: 2, variance_of_mean: vec![Vec3A::ZERO; 4], mean }
+        let variance_of_mean = vec![Vec3A::new(0.01, 0.04, 0.0), Vec3A::ZERO, Vec3A::splat(0.25), Vec3A::ONE];
+        Film { width: 2, height: 2, variance_of_mean, mean, spp: vec![1, 2, 3, 4000] }
     }
 
     #[test]
-    fn exr_round_trips_linear_values() {
+    fn exr_round_trips_linear_values_and_layers() {
         let dir = std::env::temp_dir().join(format!("fastpt-film-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("a.exr");
-        write(&film(), &path, 0.0).unwrap();
+        write(&film(), &path, 0.0, &[Aov::Variance, Aov::Spp]).unwrap();
         let (w, h, pixels) = read_exr(&path).unwrap();
         assert_eq!((w, h), (2, 2));
         assert_eq!(pixels, film().mean);
+        let (_, _, stderr) = read_exr_rgb(&path, "stderr.").unwrap();
+        assert_eq!(stderr[0], Vec3A::new(0.1, 0.2, 0.0));
+        assert_eq!(stderr[3], Vec3A::ONE);
+        let (_, _, channels) = read_exr_channels(&path).unwrap();
+        let names: Vec<&str> = channels.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(names, ["B", "G", "R", "spp.Y", "stderr.B", "stderr.G", "stderr.R"]);
+        assert_eq!(channels[3].1, [1.0, 2.0, 3.0, 4000.0]);
+        write(&film(), &path, 0.0, &[]).unwrap();
+        assert_eq!(read_exr_channels(&path).unwrap().2.len(), 3, "no layers asked, none written");
         let png = dir.join("a.png");
-        write(&film(), &png, 0.0).unwrap();
+        write(&film(), &png, 0.0, &[]).unwrap();
         let img = image::open(&png).unwrap().to_rgb8();
         // 0.25 linear is 137 in sRGB; 1.5 clamps to 255.
         assert_eq!(img.get_pixel(0, 0).0, [137, 255, 0]);
@@ -131,15 +346,16 @@ mod tests {
         // Many tiles, some flat (quick to compress) and some noisy, so parallel compression
         // finishes them out of order.
         let (width, height) = (512, 320);
-        let mean = (0..width * height)
-            .map(|i| if (i % width / 64 + i / width / 64) % 2 == 0 { Vec3A::ONE } else { Vec3A::splat((i as f32 * 0.37).sin()) })
+        let n = (width * height) as usize;
+        let mean = (0..n)
+            .map(|i| if (i % width as usize / 64 + i / width as usize / 64) % 2 == 0 { Vec3A::ONE } else { Vec3A::splat((i as f32 * 0.37).sin()) })
             .collect();
-        let film = Film { width, height, variance_of_mean: vec![Vec3A::ZERO; (width * height) as usize], mean };
+        let film = Film { width, height, variance_of_mean: vec![Vec3A::ZERO; n], mean, spp: vec![16; n] };
         let dir = std::env::temp_dir().join(format!("fastpt-film-bytes-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("a.exr");
         let bytes = |_: u32| {
-            write(&film, &path, 0.0).unwrap();
+            write(&film, &path, 0.0, &[Aov::Variance, Aov::Spp]).unwrap();
             std::fs::read(&path).unwrap()
         };
         let first = bytes(0);
@@ -151,5 +367,57 @@ mod tests {
     fn unknown_extension_is_an_error() {
         assert!(Format::from_path(Path::new("x.jpg")).is_err());
         assert_eq!(Format::from_path(Path::new("x.EXR")).unwrap(), Format::Exr);
+    }
+
+    #[test]
+    fn samples_split_between_the_buffers_in_index_order() {
+        let mut p = PixelSums::default();
+        for i in 0..10 {
+            assert!(p.add(Vec3A::splat(i as f32)));
+        }
+        assert!(!p.add(Vec3A::splat(f32::NAN)), "non-finite samples are reported");
+        // Indices 0, 4 and 8 decide; the others (and the zeroed NaN at 10) estimate.
+        assert_eq!(p.decision.count, 3);
+        assert_eq!(p.decision.sum, DVec3::splat(12.0));
+        assert_eq!(p.estimate.count, 8);
+        assert_eq!(p.estimate.sum, DVec3::splat(1.0 + 2.0 + 3.0 + 5.0 + 6.0 + 7.0 + 9.0));
+        let acc = Accumulator { width: 1, height: 1, pixels: vec![p] };
+        let all = acc.film(Estimator::AllSamples);
+        assert_eq!(all.mean[0], Vec3A::splat(45.0 / 11.0));
+        assert_eq!(all.spp, [11]);
+        let estimate = acc.film(Estimator::EstimateBuffer);
+        assert_eq!(estimate.mean[0], Vec3A::splat(33.0 / 8.0));
+        // Sample variance of {1,2,3,5,6,7,9,0} over 8 samples.
+        let values = [1.0f64, 2.0, 3.0, 5.0, 6.0, 7.0, 9.0, 0.0];
+        let m = values.iter().sum::<f64>() / 8.0;
+        let var = values.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / 7.0;
+        assert!((estimate.variance_of_mean[0].x as f64 - var / 8.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn standard_errors_pool_the_variance_of_the_neighbourhood_inside_the_image() {
+        // A 3×2 image whose pixels have per-sample variances 0, 2, 4 / 6, 8, 10 (two samples
+        // m ± √(v/2)) and counts 2.
+        let moments: Vec<Moments> = (0..6)
+            .map(|i| {
+                let d = (i as f64).sqrt();
+                let mut m = Moments::default();
+                m.add(DVec3::splat(5.0 + d));
+                m.add(DVec3::splat(5.0 - d));
+                m
+            })
+            .collect();
+        let pooled = pooled_variance(3, 2, &moments);
+        let own: Vec<f64> = moments.iter().map(|m| m.variance().x).collect();
+        for (o, i) in own.iter().zip(0..6) {
+            assert!((o - 2.0 * i as f64).abs() < 1e-9);
+        }
+        // Corner (0, 0) averages (0,0), (1,0), (0,1), (1,1); the middle (1, 0) all six.
+        assert!((pooled[0].x - (0.0 + 2.0 + 6.0 + 8.0) / 4.0).abs() < 1e-9);
+        assert!((pooled[1].x - 30.0 / 6.0).abs() < 1e-9);
+        assert!((pooled[5].x - (2.0 + 4.0 + 8.0 + 10.0) / 4.0).abs() < 1e-9);
+        let acc = Accumulator { width: 3, height: 2, pixels: moments.iter().map(|&m| PixelSums { decision: Moments::default(), estimate: m }).collect() };
+        let film = acc.film(Estimator::EstimateBuffer);
+        assert!((film.variance_of_mean[0].x as f64 - pooled[0].x / 2.0).abs() < 1e-6, "pooled variance over the pixel's own count");
     }
 }

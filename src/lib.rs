@@ -2,6 +2,7 @@
 //! (Embree or a pure-Rust BVH) in batches; the integrator is an iterative MIS path tracer.
 
 pub mod accel;
+pub mod adaptive;
 pub mod bench;
 pub mod bsdf;
 pub mod camera;
@@ -12,6 +13,7 @@ pub mod geometry;
 pub mod integrator;
 pub mod light;
 pub mod material;
+pub mod progress;
 pub mod sampling;
 pub mod scene;
 pub mod testing;

@@ -61,7 +61,6 @@ fov = 39.3077
 [render]
 width = 512
 height = 512
-spp = 16
 max-depth = 8
 """
 

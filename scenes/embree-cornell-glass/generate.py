@@ -77,7 +77,6 @@ fov = 37
 [render]
 width = 512
 height = 512
-spp = 16
 max-depth = 7
 
 [[point-light]]

@@ -1,15 +1,16 @@
-//! The integrator: tiles in parallel, each rendered as wavefronts of path segments
-//! (`wavefront`), accumulated into a `Film` deterministically.
+//! The integrator: passes over the image, each rendering its tiles in parallel as
+//! wavefronts of path segments (`wavefront`), accumulated into a `Film` deterministically.
 
 mod wavefront;
 
 use wavefront::Wavefront;
 use crate::accel::Backend;
+use crate::adaptive::{self, Adaptive};
 use crate::camera::Camera;
-use crate::film::Film;
+use crate::film::{Accumulator, Estimator, Film, PixelSums};
 use crate::scene::Scene;
-use glam::{DVec3, Vec3A};
 use rayon::prelude::*;
+use std::ops::ControlFlow;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 use std::time::Instant;
@@ -29,6 +30,7 @@ pub enum Strategy {
 
 #[derive(Clone, Debug)]
 pub struct RenderSettings {
+    /// Samples per pixel; with `time` or `adaptive`, the most any pixel takes.
     pub spp: u32,
     /// Scattering vertices per path, each with a light sample: 0 is emitted light only.
     pub max_depth: u32,
@@ -38,11 +40,22 @@ pub struct RenderSettings {
     pub strategy: Strategy,
     /// Worker threads; `None` uses every core.
     pub threads: Option<usize>,
+    /// Render time budget in seconds: passes stop before it runs out.
+    pub time: Option<f64>,
+    /// Stop each pixel once it meets a target error.
+    pub adaptive: Option<Adaptive>,
 }
 
 impl Default for RenderSettings {
     fn default() -> Self {
-        RenderSettings { spp: 16, max_depth: 8, rr_depth: 3, seed: 0, strategy: Strategy::Mis, threads: None }
+        RenderSettings { spp: 16, max_depth: 8, rr_depth: 3, seed: 0, strategy: Strategy::Mis, threads: None, time: None, adaptive: None }
+    }
+}
+
+impl RenderSettings {
+    /// Which samples the image averages: adaptive images leave out the decision buffer.
+    pub fn estimator(&self) -> Estimator {
+        if self.adaptive.is_some() { Estimator::EstimateBuffer } else { Estimator::AllSamples }
     }
 }
 
@@ -53,18 +66,38 @@ pub struct RenderStats {
     pub rays: u64,
     /// Path samples whose value was NaN or infinite, counted and replaced by zero.
     pub non_finite: u64,
+    pub passes: u32,
+}
+
+/// What a finished pass reports: the render's state, for progress bars and observers.
+#[derive(Clone, Copy, Debug)]
+pub struct PassReport {
+    /// 1 for the first pass.
+    pub pass: u32,
+    /// Seconds since the render started.
+    pub elapsed: f64,
+    /// The fewest and the most samples any pixel has.
+    pub spp_min: u32,
+    pub spp_max: u32,
+    pub pixels: usize,
+    /// Pixels that meet the target error (adaptive renders; otherwise 0).
+    pub converged: usize,
+    /// Pixels that may take the next pass.
+    pub active: usize,
+}
+
+/// Progress events: samples as tiles finish (from worker threads), and each finished pass.
+pub enum Progress<'a> {
+    Samples(u64),
+    Pass(&'a PassReport),
 }
 
 const TILE: u32 = 16;
 /// Paths in flight per tile pass: large enough for full packets, small enough for cache.
 const WAVEFRONT_PATHS: u32 = 4096;
-
-/// A pixel's running sums, kept in f64 so a long render loses no precision.
-#[derive(Clone, Copy, Default)]
-struct PixelSums {
-    sum: DVec3,
-    sum_sq: DVec3,
-}
+/// The longest a pass may be planned to take, as a fraction of a time budget, so that a
+/// mispredicted pass cannot overshoot the budget by much.
+const MAX_PASS_FRACTION: f64 = 0.125;
 
 /// Worker threads (`None`: one per core), each with flush-to-zero and denormals-are-zero set.
 pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool, crate::error::Error> {
@@ -75,15 +108,34 @@ pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool, crate::e
         .map_err(|e| crate::error::Error::msg(format!("cannot start worker threads: {e}")))
 }
 
-/// Renders `scene` as seen by `camera`. `progress` receives the number of samples completed
-/// after each tile. The image is a pure function of the inputs and `settings.seed`.
+/// Renders `scene` as seen by `camera`; see `render_observed`.
 pub fn render(
     scene: &Scene,
     camera: &Camera,
     backend: &dyn Backend,
     settings: &RenderSettings,
-    progress: &(dyn Fn(u64) + Sync),
+    progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<(Film, RenderStats), crate::error::Error> {
+    let film = Accumulator::new(camera.width, camera.height);
+    let (film, stats) = render_observed(scene, camera, backend, settings, film, progress, &mut |_, _| ControlFlow::Continue(()))?;
+    Ok((film.film(settings.estimator()), stats))
+}
+
+/// Adds samples to `film` (new, or from an earlier render of the same scene and settings) in
+/// passes over the whole image until every pixel has `settings.spp` samples, has met the
+/// adaptive target, or the time budget (counted from this call) would run out. After each
+/// pass `observe` sees the sums so far and may stop the render. The sums are a pure function
+/// of the inputs, `settings.seed` and the samples each pixel took: pass sizes, tiles, threads
+/// and where a render was resumed change no bit of them.
+pub fn render_observed(
+    scene: &Scene,
+    camera: &Camera,
+    backend: &dyn Backend,
+    settings: &RenderSettings,
+    mut film: Accumulator,
+    progress: &(dyn Fn(Progress) + Sync),
+    observe: &mut dyn FnMut(&PassReport, &Accumulator) -> ControlFlow<()>,
+) -> Result<(Accumulator, RenderStats), crate::error::Error> {
     let pool = thread_pool(settings.threads)?;
     let start = Instant::now();
     let (w, h) = (camera.width, camera.height);
@@ -91,49 +143,138 @@ pub fn render(
     let tiles: Vec<(u32, u32)> = (0..tiles_x * h.div_ceil(TILE)).map(|t| ((t % tiles_x) * TILE, (t / tiles_x) * TILE)).collect();
     let waves: Vec<Mutex<Wavefront>> =
         (0..pool.current_num_threads()).map(|_| Mutex::new(Wavefront::new(scene, camera, backend, settings))).collect();
-    let rays = AtomicU64::new(0);
-    let non_finite = AtomicU64::new(0);
-    let results: Vec<Vec<(u32, PixelSums)>> = pool.install(|| {
-        tiles
-            .par_iter()
-            // One tile per job, so an idle thread can always steal the next tile.
-            .with_max_len(1)
-            .map(|&(x0, y0)| {
-                // Each worker keeps its wavefront's buffers from tile to tile: allocating them
-                // afresh per tile cost about 100 page faults and a regrowth of every buffer.
-                let mut wave = waves[rayon::current_thread_index().unwrap_or(0)].lock().unwrap_or_else(|e| e.into_inner());
-                let tile = render_tile_for_cpu(&mut wave, x0, y0);
-                rays.fetch_add(tile.rays, Ordering::Relaxed);
-                non_finite.fetch_add(tile.non_finite, Ordering::Relaxed);
-                progress(tile.pixels.len() as u64 * settings.spp as u64);
-                tile.pixels
-            })
-            .collect()
-    });
-    let n = settings.spp.max(1) as f64;
-    let mut film = Film {
-        width: w,
-        height: h,
-        mean: vec![Vec3A::ZERO; (w * h) as usize],
-        variance_of_mean: vec![Vec3A::ZERO; (w * h) as usize],
-    };
-    for (index, sums) in results.into_iter().flatten() {
-        let mean = sums.sum / n;
-        let variance = if n > 1.0 { ((sums.sum_sq - n * mean * mean) / (n - 1.0)).max(DVec3::ZERO) } else { DVec3::ZERO };
-        film.mean[index as usize] = mean.as_vec3().into();
-        film.variance_of_mean[index as usize] = (variance / n).as_vec3().into();
+    assert_eq!((film.width, film.height), (w, h), "the film must have the camera's size");
+    let started = film.pixels.iter().any(|p| p.count() > 0);
+    let mut check = settings.adaptive.as_ref().filter(|_| started).map(|adaptive| adaptive::check(&film, adaptive, settings.spp));
+    let mut stats = RenderStats::default();
+    // Seconds per pixel sample, measured on the last pass.
+    let mut sample_seconds = None;
+    while let Some(counts) = next_pass(settings, &film, check.as_ref(), start.elapsed().as_secs_f64(), sample_seconds) {
+        let pass_start = Instant::now();
+        let rays = AtomicU64::new(0);
+        let non_finite = AtomicU64::new(0);
+        let (film_ref, counts_ref) = (&film, &counts);
+        let results: Vec<Vec<(u32, PixelSums)>> = pool.install(|| {
+            tiles
+                .par_iter()
+                // One tile per job, so an idle thread can always steal the next tile.
+                .with_max_len(1)
+                .map(|&(x0, y0)| {
+                    let index = |&(x, y): &(u32, u32)| (y * w + x) as usize;
+                    let pixels: Vec<(u32, u32)> = crate::camera::pixels_in_blocks(x0..(x0 + TILE).min(w), y0..(y0 + TILE).min(h))
+                        .into_iter()
+                        .filter(|p| counts_ref[index(p)] > 0)
+                        .collect();
+                    if pixels.is_empty() {
+                        return Vec::new();
+                    }
+                    let mut sums: Vec<PixelSums> = pixels.iter().map(|p| film_ref.pixels[index(p)]).collect();
+                    let tile_counts: Vec<u32> = pixels.iter().map(|p| counts_ref[index(p)]).collect();
+                    // Each worker keeps its wavefront's buffers from tile to tile: allocating
+                    // them afresh per tile cost about 100 page faults and a regrowth of every buffer.
+                    let mut wave = waves[rayon::current_thread_index().unwrap_or(0)].lock().unwrap_or_else(|e| e.into_inner());
+                    let tile = render_tile_for_cpu(&mut wave, &pixels, &mut sums, &tile_counts);
+                    rays.fetch_add(tile.rays, Ordering::Relaxed);
+                    non_finite.fetch_add(tile.non_finite, Ordering::Relaxed);
+                    progress(Progress::Samples(tile_counts.iter().map(|&c| c as u64).sum()));
+                    pixels.iter().zip(sums).map(|(&(x, y), s)| (y * w + x, s)).collect()
+                })
+                .collect()
+        });
+        let pass_samples: u64 = counts.iter().map(|&c| c as u64).sum();
+        for (index, sums) in results.into_iter().flatten() {
+            film.pixels[index as usize] = sums;
+        }
+        sample_seconds = Some(pass_start.elapsed().as_secs_f64() / pass_samples.max(1) as f64);
+        stats.samples += pass_samples;
+        stats.rays += rays.into_inner();
+        stats.non_finite += non_finite.into_inner();
+        stats.passes += 1;
+        check = settings.adaptive.as_ref().map(|adaptive| adaptive::check(&film, adaptive, settings.spp));
+        let (spp_min, spp_max) = film.pixels.iter().fold((u32::MAX, 0), |(lo, hi), p| (lo.min(p.count()), hi.max(p.count())));
+        let report = PassReport {
+            pass: stats.passes,
+            elapsed: start.elapsed().as_secs_f64(),
+            spp_min,
+            spp_max,
+            pixels: film.pixels.len(),
+            converged: check.as_ref().map_or(0, |c| c.converged),
+            active: check.as_ref().map_or(film.pixels.len(), |c| c.active.iter().filter(|&&a| a).count()),
+        };
+        progress(Progress::Pass(&report));
+        if observe(&report, &film).is_break() {
+            break;
+        }
     }
-    let stats = RenderStats {
-        seconds: start.elapsed().as_secs_f64(),
-        samples: w as u64 * h as u64 * settings.spp as u64,
-        rays: rays.into_inner(),
-        non_finite: non_finite.into_inner(),
-    };
+    stats.seconds = start.elapsed().as_secs_f64();
     Ok((film, stats))
 }
 
+/// Samples each pixel takes in the next pass (0: none), or `None` when the render is done.
+/// * Without a target every pixel takes the same number, doubling the samples so far (1, 1,
+///   2, 4, …: early images come quickly) up to `--spp`.
+/// * With a target, pixels double up to `min_spp`; after that each active pixel takes what its
+///   estimated error says it needs to meet the target, `n·((e/E)² − 1)`, but at least a quarter
+///   and at most all of its `n` samples so far (a noisy estimate neither stalls the pixel nor
+///   sends it far past its need), rounded up to whole decision groups, and never past `--spp`.
+/// * A time budget scales every pixel's share down alike, to what the measured rate fits into
+///   the time left (and at most `MAX_PASS_FRACTION` of the budget), so the samples left go
+///   where the estimated error is highest; it ends the render when not one more sample fits.
+///   The first pass always runs, so every pixel has at least one sample.
+fn next_pass(
+    settings: &RenderSettings,
+    film: &Accumulator,
+    check: Option<&adaptive::Check>,
+    elapsed: f64,
+    sample_seconds: Option<f64>,
+) -> Option<Vec<u32>> {
+    let group = crate::film::DECISION_EVERY;
+    let mut counts: Vec<u32> = match (&settings.adaptive, check) {
+        (Some(adaptive), Some(check)) => film
+            .pixels
+            .iter()
+            .zip(check.active.iter().zip(&check.errors))
+            .map(|(p, (&active, &error))| {
+                let n = p.count();
+                let wanted = if !active {
+                    0
+                } else if n < adaptive.min_spp {
+                    n.max(1).min(adaptive.min_spp - n)
+                } else {
+                    let need = n as f64 * ((error / adaptive.target_error as f64).powi(2) - 1.0);
+                    (need.clamp((n / 4) as f64, n as f64) as u32).next_multiple_of(group)
+                };
+                wanted.min(settings.spp.saturating_sub(n))
+            })
+            .collect(),
+        // Before the first check, and without a target, every pixel has the same count.
+        _ => {
+            let n = film.pixels[0].count();
+            let wanted = match &settings.adaptive {
+                Some(adaptive) => n.max(1).min(adaptive.min_spp - n),
+                None => n.max(1),
+            };
+            vec![wanted.min(settings.spp.saturating_sub(n)); film.pixels.len()]
+        }
+    };
+    let work: u64 = counts.iter().map(|&c| c as u64).sum();
+    if work == 0 {
+        return None;
+    }
+    if let (Some(budget), Some(seconds)) = (settings.time, sample_seconds) {
+        let time = (budget - elapsed).min(budget * MAX_PASS_FRACTION);
+        let scale = time / (seconds * work as f64);
+        if scale < 1.0 {
+            counts.iter_mut().for_each(|c| *c = (*c as f64 * scale) as u32);
+            if counts.iter().all(|&c| c == 0) {
+                return None;
+            }
+        }
+    }
+    Some(counts)
+}
+
 struct TileResult {
-    pixels: Vec<(u32, PixelSums)>,
     rays: u64,
     non_finite: u64,
 }
@@ -142,13 +283,13 @@ struct TileResult {
 /// baseline), chosen at run time so one binary runs everywhere. The copies compute the same
 /// bits: Rust never contracts a multiply and an add into an FMA, and every other operation is
 /// correctly rounded whatever its encoding.
-fn render_tile_for_cpu(wave: &mut Wavefront, x0: u32, y0: u32) -> TileResult {
+fn render_tile_for_cpu(wave: &mut Wavefront, pixels: &[(u32, u32)], sums: &mut [PixelSums], counts: &[u32]) -> TileResult {
     #[cfg(target_arch = "x86_64")]
     if let Some(copy) = isa::COPIES.iter().find(|copy| (copy.supported)()) {
         // SAFETY: the CPU has every feature this copy was compiled for.
-        return unsafe { (copy.render)(wave, x0, y0) };
+        return unsafe { (copy.render)(wave, pixels, sums, counts) };
     }
-    render_tile(wave, x0, y0)
+    render_tile(wave, pixels, sums, counts)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -158,7 +299,7 @@ mod isa {
     /// One compiled copy of `render_tile`. `render` may be called only where `supported()`.
     pub struct Copy {
         pub supported: fn() -> bool,
-        pub render: unsafe fn(&mut Wavefront, u32, u32) -> TileResult,
+        pub render: unsafe fn(&mut Wavefront, &[(u32, u32)], &mut [PixelSums], &[u32]) -> TileResult,
     }
 
     /// A copy whose run-time check and compile-time features come from one list, so the
@@ -173,8 +314,8 @@ mod isa {
                 }
 
                 $(#[target_feature(enable = $feature)])+
-                pub unsafe fn render(wave: &mut Wavefront, x0: u32, y0: u32) -> TileResult {
-                    render_tile(wave, x0, y0)
+                pub unsafe fn render(wave: &mut Wavefront, pixels: &[(u32, u32)], sums: &mut [PixelSums], counts: &[u32]) -> TileResult {
+                    render_tile(wave, pixels, sums, counts)
                 }
             }
         };
@@ -190,35 +331,23 @@ mod isa {
     ];
 }
 
+/// Adds the next `counts[i]` samples of pixel `pixels[i]` to `sums[i]`.
 #[inline(always)]
-fn render_tile(wave: &mut Wavefront, x0: u32, y0: u32) -> TileResult {
-    let (camera, settings) = (wave.camera, wave.settings);
-    let pixels = crate::camera::pixels_in_blocks(x0..(x0 + TILE).min(camera.width), y0..(y0 + TILE).min(camera.height));
-    let mut sums = vec![PixelSums::default(); pixels.len()];
-    let per_pass = (WAVEFRONT_PATHS / pixels.len() as u32).clamp(1, settings.spp.max(1));
+fn render_tile(wave: &mut Wavefront, pixels: &[(u32, u32)], sums: &mut [PixelSums], counts: &[u32]) -> TileResult {
+    // Sample-major (the first new sample of every pixel, then the second, …), so packets of
+    // camera rays stay coherent and each pixel's samples come, and are added, in index order.
+    let most = counts.iter().copied().max().unwrap_or(0);
+    let paths: Vec<(u32, u32)> = (0..most)
+        .flat_map(|s| counts.iter().enumerate().filter(move |(_, &c)| s < c).map(move |(slot, _)| (slot as u32, s)))
+        .map(|(slot, s)| (slot, sums[slot as usize].count() + s))
+        .collect();
     let mut non_finite = 0;
-    let mut first = 0;
-    while first < settings.spp {
-        let count = per_pass.min(settings.spp - first);
-        let mut radiance = wave.run(&pixels, first..first + count);
-        // Paths are sample-major, so each pixel adds its samples in increasing order. Zip asks
-        // `sums` first, so each pass stops at the end of one sample without consuming the next.
-        for _ in 0..count {
-            for (s, l) in sums.iter_mut().zip(radiance.by_ref()) {
-                let l = if l.is_finite() {
-                    l.as_dvec3()
-                } else {
-                    non_finite += 1;
-                    DVec3::ZERO
-                };
-                s.sum += l;
-                s.sum_sq += l * l;
-            }
+    for wave_paths in paths.chunks(WAVEFRONT_PATHS as usize) {
+        for (&(slot, _), l) in wave_paths.iter().zip(wave.run(pixels, wave_paths)) {
+            non_finite += !sums[slot as usize].add(l) as u64;
         }
-        first += count;
     }
-    let pixels = pixels.iter().zip(sums).map(|(&(x, y), s)| (y * camera.width + x, s)).collect();
-    TileResult { pixels, rays: std::mem::take(&mut wave.rays_traced), non_finite }
+    TileResult { rays: std::mem::take(&mut wave.rays_traced), non_finite }
 }
 
 #[cfg(all(test, target_arch = "x86_64"))]
@@ -229,9 +358,9 @@ mod tests {
     use std::path::Path;
 
     /// A tile's per-pixel sums, as bits.
-    fn bits(tile: &TileResult) -> Vec<(u32, [u64; 6])> {
-        let b = |v: DVec3| v.to_array().map(f64::to_bits);
-        tile.pixels.iter().map(|(i, s)| (*i, [b(s.sum), b(s.sum_sq)].concat().try_into().unwrap())).collect()
+    fn bits(sums: &[PixelSums]) -> Vec<u64> {
+        let b = |m: &crate::film::Moments| [m.sum.to_array(), m.sum_sq.to_array()].concat().into_iter().map(f64::to_bits);
+        sums.iter().flat_map(|s| b(&s.decision).chain(b(&s.estimate))).collect()
     }
 
     #[test]
@@ -239,22 +368,32 @@ mod tests {
         // Scenes with every BSDF and light kind, so every code path runs in each copy.
         for rel in ["delta-mix/delta-mix.obj", "cornell-glass/cornell-glass.obj"] {
             let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(rel);
-            let argv = ["fastpt", path.to_str().unwrap(), "--width", "32", "--height", "32", "--spp", "16"];
+            let argv = ["fastpt", path.to_str().unwrap(), "--width", "32", "--height", "32"];
             let options = crate::cli::Cli::try_parse_from(argv).unwrap().render;
             let job = crate::cli::prepare(&options, &crate::scene::load(&path).unwrap()).unwrap();
             let backend = crate::accel::build(BackendKind::Bvh, &job.scene.mesh(), BuildOptions::default()).unwrap();
             let (scene, camera, settings) = (&job.scene, &job.camera, &job.settings);
             let mut wave = Wavefront::new(scene, camera, backend.as_ref(), settings);
             for (x0, y0) in [(0, 0), (16, 16)] {
-                let baseline = bits(&render_tile(&mut wave, x0, y0));
-                let mut compared = 0;
+                let pixels = crate::camera::pixels_in_blocks(x0..x0 + 16, y0..y0 + 16);
+                let render = |wave: &mut Wavefront, copy: Option<&isa::Copy>| {
+                    let mut sums = vec![PixelSums::default(); pixels.len()];
+                    match copy {
+                        // SAFETY: only supported copies are passed.
+                        Some(copy) => unsafe { (copy.render)(wave, &pixels, &mut sums, &[16; 256]) },
+                        None => render_tile(wave, &pixels, &mut sums, &[16; 256]),
+                    };
+                    bits(&sums)
+                };
+                let baseline = render(&mut wave, None);
+                let mut compared = Vec::new();
                 for (index, copy) in isa::COPIES.iter().enumerate().filter(|(_, copy)| (copy.supported)()) {
-                    // SAFETY: the CPU has this copy's features.
-                    let tile = unsafe { (copy.render)(&mut wave, x0, y0) };
-                    assert!(bits(&tile) == baseline, "{rel}: copy {index} of isa::COPIES differs");
-                    compared += 1;
+                    assert!(render(&mut wave, Some(copy)) == baseline, "{rel}: copy {index} of isa::COPIES differs");
+                    compared.push(index);
                 }
-                eprintln!("{rel} tile ({x0}, {y0}): {compared} instruction-set copies agree bit for bit");
+                eprintln!("{rel} tile ({x0}, {y0}): isa::COPIES {compared:?} agree bit for bit with the baseline");
+                // Every x86-64 CPU this runs on in CI has AVX2, so at least the -v3 copy must run.
+                assert!(!compared.is_empty() || !is_x86_feature_detected!("avx2"), "no instruction-set copy was compared");
             }
         }
     }

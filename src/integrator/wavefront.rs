@@ -8,7 +8,6 @@ use crate::geometry::Frame;
 use crate::sampling::{balance_weight, Pdf, Rng};
 use crate::scene::Scene;
 use glam::Vec3A;
-use std::ops::Range;
 
 /// Random dimensions: 2 for the pixel jitter, then a fixed block per scattering vertex.
 const CAMERA_DIMS: u32 = 2;
@@ -79,28 +78,22 @@ impl<'a> Wavefront<'a> {
         }
     }
 
-    /// Traces samples `samples` of every pixel; returns radiance per path, sample-major.
+    /// Traces one path per `(slot, sample)` of `paths`: sample `sample` of pixel
+    /// `pixels[slot]`; returns their radiance in that order.
     // Always inlined (as are the stages below), so each instruction-set copy of the tile
     // renderer in `integrator` compiles its own.
     #[inline(always)]
-    pub fn run(&mut self, pixels: &[(u32, u32)], samples: Range<u32>) -> impl Iterator<Item = Vec3A> + '_ {
+    pub fn run(&mut self, pixels: &[(u32, u32)], paths: &[(u32, u32)]) -> impl Iterator<Item = Vec3A> + '_ {
         let seed = self.settings.seed;
         self.paths.clear();
         self.rays.clear();
         self.pixel_keys.clear();
         self.pixel_keys.extend(pixels.iter().map(|&(x, y)| Rng::pixel_key(seed, y as u64 * self.camera.width as u64 + x as u64)));
-        for sample in samples {
-            for (&(x, y), &key) in pixels.iter().zip(&self.pixel_keys) {
-                let rng = Rng::for_sample(key, sample as u64);
-                self.rays.push(self.camera.ray(x, y, rng.get2(0)));
-                self.paths.push(PathState {
-                    rng,
-                    throughput: Vec3A::ONE,
-                    radiance: Vec3A::ZERO,
-                    bsdf_pdf: Pdf::Discrete(1.0),
-                    origin: Vec3A::ZERO,
-                });
-            }
+        for &(slot, sample) in paths {
+            let (x, y) = pixels[slot as usize];
+            let rng = Rng::for_sample(self.pixel_keys[slot as usize], sample as u64);
+            self.rays.push(self.camera.ray(x, y, rng.get2(0)));
+            self.paths.push(PathState { rng, throughput: Vec3A::ONE, radiance: Vec3A::ZERO, bsdf_pdf: Pdf::Discrete(1.0), origin: Vec3A::ZERO });
         }
         self.live.clear();
         self.live.extend(0..self.paths.len() as u32);

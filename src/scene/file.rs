@@ -43,6 +43,10 @@ pub struct RenderFile {
     pub rr_depth: Option<u32>,
     pub light_select: Option<crate::light::LightSelect>,
     pub seed: Option<u64>,
+    pub time: Option<f64>,
+    pub target_error: Option<f32>,
+    pub error_floor: Option<f32>,
+    pub min_spp: Option<u32>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
