@@ -53,13 +53,17 @@ pub fn check_writable(path: &Path) -> Result<Format, Error> {
 /// Writes `film` by extension: `.exr` linear float RGB, `.png` sRGB 8-bit scaled by 2^exposure.
 pub fn write(film: &Film, path: &Path, exposure: f32) -> Result<(), Error> {
     let format = Format::from_path(path)?;
+    write_atomically(path, |temp| match format {
+        Format::Exr => write_exr(film, temp),
+        Format::Png => write_png(film, temp, exposure),
+    })
+}
+
+/// Runs `write` on the temporary sibling of `path` and renames it into place; on failure the
+/// temporary file is removed and the error names `path`.
+pub(crate) fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<(), String>) -> Result<(), Error> {
     let temp = temp_path(path);
-    let result = match format {
-        Format::Exr => write_exr(film, &temp),
-        Format::Png => write_png(film, &temp, exposure),
-    }
-    .and_then(|()| std::fs::rename(&temp, path).map_err(|e| e.to_string()));
-    result.map_err(|e| {
+    write(&temp).and_then(|()| std::fs::rename(&temp, path).map_err(|e| e.to_string())).map_err(|e| {
         let _ = std::fs::remove_file(&temp);
         Error::at(path, format!("cannot write output: {e}"))
     })
