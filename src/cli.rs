@@ -29,6 +29,8 @@ pub struct Cli {
     pub render: Options,
 }
 
+// Parsed once, so the variants' sizes do not matter.
+#[allow(clippy::large_enum_variant)]
 #[derive(clap::Subcommand, Debug, Clone)]
 pub enum Command {
     /// Measure ray and sample throughput on a scene (same flags as a render, plus these).
@@ -42,6 +44,8 @@ pub enum Command {
         #[command(flatten)]
         render: Options,
     },
+    /// Measure an EXR against a reference EXR: RMSE, relMSE, MAE and max error per channel.
+    Compare(crate::compare::Args),
 }
 
 #[derive(clap::Args, Debug, Clone)]
@@ -349,6 +353,7 @@ pub fn main() -> i32 {
     };
     let result = match &cli.command {
         Some(Command::Bench { rays, rounds, render }) => bench(render, *rays, *rounds),
+        Some(Command::Compare(args)) => return crate::compare::main(args),
         None => run(&cli.render),
     };
     match result {
