@@ -79,7 +79,7 @@ impl ErrorMetric {
 }
 
 /// The offset in relMSE's denominator, b² + 0.01, that keeps black reference pixels from
-/// dividing by zero (Rousselle et al. 2011).
+/// dividing by zero.
 const REL_EPSILON: f64 = 0.01;
 
 fn relative_squared_error(a: f64, b: f64) -> f64 {
@@ -197,6 +197,7 @@ pub struct Layer {
 }
 
 impl Layer {
+    /// The channels as `compare_channels` and `pixel_errors` take them.
     pub fn slices(&self) -> Vec<&[f32]> {
         self.channels.iter().map(Vec::as_slice).collect()
     }
