@@ -31,6 +31,8 @@ pub struct Cli {
     pub render: Options,
 }
 
+// Parsed once, so the variants' sizes do not matter.
+#[allow(clippy::large_enum_variant)]
 #[derive(clap::Subcommand, Debug, Clone)]
 pub enum Command {
     /// Measure ray and sample throughput on a scene (same flags as a render, plus these).
@@ -44,6 +46,8 @@ pub enum Command {
         #[command(flatten)]
         render: Options,
     },
+    /// Measure an EXR against a reference EXR: RMSE, relMSE, MAE and max error per channel.
+    Compare(crate::compare::Args),
 }
 
 #[derive(clap::Args, Debug, Clone)]
@@ -437,6 +441,7 @@ pub fn main() -> i32 {
     };
     let result = match &cli.command {
         Some(Command::Bench { rays, rounds, render }) => bench(render, *rays, *rounds),
+        Some(Command::Compare(args)) => return crate::compare::main(args),
         None => run(&cli.render),
     };
     match result {

@@ -211,7 +211,7 @@ impl Format {
 
 /// A sibling temporary file: writes go there and are renamed into place, so a failed or
 /// interrupted write never leaves a partial output.
-pub fn temp_path(path: &Path) -> PathBuf {
+fn temp_path(path: &Path) -> PathBuf {
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
 }
