@@ -12,6 +12,7 @@ pub mod geometry;
 pub mod integrator;
 pub mod light;
 pub mod material;
+pub mod sampler;
 pub mod sampling;
 pub mod scene;
 pub mod testing;

@@ -1,7 +1,7 @@
 //! The integrator: tiles in parallel, each rendered as wavefronts of path segments
 //! (`wavefront`), accumulated into a `Film` deterministically.
 
-mod wavefront;
+pub(crate) mod wavefront;
 
 use wavefront::Wavefront;
 use crate::accel::Backend;

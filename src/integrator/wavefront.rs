@@ -10,14 +10,16 @@ use crate::scene::Scene;
 use glam::Vec3A;
 use std::ops::Range;
 
-/// Random dimensions: 2 for the pixel jitter, then a fixed block per scattering vertex.
-const CAMERA_DIMS: u32 = 2;
-const DIM_LIGHT_SELECT: u32 = 0;
-const DIM_LIGHT_POINT: u32 = 1;
-const DIM_BSDF_LOBE: u32 = 3;
-const DIM_BSDF_DIR: u32 = 4;
-const DIM_ROULETTE: u32 = 6;
-const DIMS_PER_VERTEX: u32 = 7;
+/// Random dimensions: 2 for the pixel jitter, then a fixed block per scattering vertex
+/// (offsets from its base). A 2-D draw takes two dimensions. The sampler tests read these.
+pub(crate) const DIM_JITTER: u32 = 0;
+pub(crate) const CAMERA_DIMS: u32 = 2;
+pub(crate) const DIM_LIGHT_SELECT: u32 = 0;
+pub(crate) const DIM_LIGHT_POINT: u32 = 1;
+pub(crate) const DIM_BSDF_LOBE: u32 = 3;
+pub(crate) const DIM_BSDF_DIR: u32 = 4;
+pub(crate) const DIM_ROULETTE: u32 = 6;
+pub(crate) const DIMS_PER_VERTEX: u32 = 7;
 
 /// Shadow rays end this fraction of their length short of the light point, so the light's
 /// own surface (or a coplanar one) never occludes it; relative, so scale-invariant.
@@ -92,7 +94,7 @@ impl<'a> Wavefront<'a> {
         for sample in samples {
             for (&(x, y), &key) in pixels.iter().zip(&self.pixel_keys) {
                 let rng = Rng::for_sample(key, sample as u64);
-                self.rays.push(self.camera.ray(x, y, rng.get2(0)));
+                self.rays.push(self.camera.ray(x, y, rng.get2(DIM_JITTER)));
                 self.paths.push(PathState {
                     rng,
                     throughput: Vec3A::ONE,
