@@ -7,6 +7,7 @@ use crate::error::Error;
 use crate::film;
 use crate::integrator::{self, RenderSettings, RenderStats, Strategy};
 use crate::light::LightSelect;
+use crate::sampler::Sampler;
 use crate::scene::{self, DirLight, ExtraLights, PointLight, Scene, SceneDesc, SpotLight};
 use clap::Parser;
 use glam::Vec3A;
@@ -67,6 +68,9 @@ pub struct Options {
     /// How light sampling picks a light [default: power].
     #[arg(long, value_enum)]
     pub light_select: Option<LightSelect>,
+    /// Where the random numbers come from [default: independent].
+    #[arg(long, value_enum)]
+    pub sampler: Option<Sampler>,
     /// Image width in pixels [default: 512].
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=65536))]
     pub width: Option<u32>,
@@ -201,6 +205,7 @@ pub fn prepare(options: &Options, desc: &SceneDesc) -> Result<Job, Error> {
         rr_depth: options.rr_depth.or(render.rr_depth).unwrap_or(3),
         seed: options.seed.or(render.seed).unwrap_or(0),
         strategy: options.strategy,
+        sampler: options.sampler.or(render.sampler).unwrap_or_default(),
         threads: options.threads.map(|t| t as usize),
     };
     if settings.spp == 0 {

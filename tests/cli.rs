@@ -89,6 +89,7 @@ fn bad_flags_and_outputs_are_rejected_before_rendering() {
     assert_rejected(&[s, "-o", o, "--point-light", "1,2,3"], &out, &["--point-light", "x,y,z:r,g,b"]);
     assert_rejected(&[s, "-o", o, "--fov", "180"], &out, &["--fov"]);
     assert_rejected(&[s, "-o", o, "--light-select", "random"], &out, &["--light-select"]);
+    assert_rejected(&[s, "-o", o, "--sampler", "halton"], &out, &["--sampler"]);
     assert_rejected(&[s, "-o", o, "--eye", "278,273,-800", "--look-at", "278,273,-800"], &out, &["degenerate camera"]);
     let unwritable = dir.join("no-such-dir").join("out.exr");
     assert_rejected(&[s, "-o", unwritable.to_str().unwrap()], &dir.join("out.exr"), &["no-such-dir", "cannot write output"]);
@@ -113,4 +114,24 @@ fn a_good_render_writes_the_image_and_one_summary_line() {
     assert!(stdout.starts_with("16x8, 2 spp,") && stdout.contains("Mrays/s") && stdout.contains("0 non-finite"), "{stdout}");
     let image = image::open(&out).unwrap();
     assert_eq!((image.width(), image.height()), (16, 8));
+}
+
+#[test]
+fn the_sampler_comes_from_the_flag_then_the_scene_file() {
+    use clap::Parser;
+    use fastpt::sampler::Sampler;
+    let dir = temp_dir("cli-sampler");
+    let scene = write_scene(&dir, TRIANGLE, None);
+    let sampler = |toml: &str, flags: &[&str]| {
+        std::fs::write(dir.join("s.toml"), toml).unwrap();
+        let argv = [&["fastpt", scene.to_str().unwrap()], flags].concat();
+        let options = fastpt::cli::Cli::try_parse_from(argv).unwrap().render;
+        fastpt::cli::prepare(&options, &fastpt::scene::load(&scene).unwrap()).unwrap().settings.sampler
+    };
+    assert_eq!(sampler("", &[]), Sampler::Independent);
+    assert_eq!(sampler("[render]\nsampler = \"sobol\"\n", &[]), Sampler::Sobol);
+    assert_eq!(sampler("[render]\nsampler = \"sobol\"\n", &["--sampler", "independent"]), Sampler::Independent);
+    std::fs::write(dir.join("s.toml"), "[render]\nsampler = \"halton\"\n").unwrap();
+    let out = dir.join("out.exr");
+    assert_rejected(&[scene.to_str().unwrap(), "-o", out.to_str().unwrap()], &out, &["s.toml", "halton"]);
 }

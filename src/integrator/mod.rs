@@ -7,6 +7,7 @@ use wavefront::Wavefront;
 use crate::accel::Backend;
 use crate::camera::Camera;
 use crate::film::Film;
+use crate::sampler::Sampler;
 use crate::scene::Scene;
 use glam::{DVec3, Vec3A};
 use rayon::prelude::*;
@@ -36,13 +37,14 @@ pub struct RenderSettings {
     pub rr_depth: u32,
     pub seed: u64,
     pub strategy: Strategy,
+    pub sampler: Sampler,
     /// Worker threads; `None` uses every core.
     pub threads: Option<usize>,
 }
 
 impl Default for RenderSettings {
     fn default() -> Self {
-        RenderSettings { spp: 16, max_depth: 8, rr_depth: 3, seed: 0, strategy: Strategy::Mis, threads: None }
+        RenderSettings { spp: 16, max_depth: 8, rr_depth: 3, seed: 0, strategy: Strategy::Mis, sampler: Sampler::default(), threads: None }
     }
 }
 

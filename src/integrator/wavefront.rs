@@ -5,7 +5,8 @@ use super::{RenderSettings, Strategy};
 use crate::accel::{Backend, Coherence, Hit, Ray};
 use crate::camera::Camera;
 use crate::geometry::Frame;
-use crate::sampling::{balance_weight, Pdf, Rng};
+use crate::sampler::{pixel_key, SampleStream};
+use crate::sampling::{balance_weight, Pdf};
 use crate::scene::Scene;
 use glam::Vec3A;
 use std::ops::Range;
@@ -28,7 +29,7 @@ const SHADOW_END: f32 = 1.0 - 1e-4;
 const MAX_ROULETTE_SURVIVAL: f32 = 0.95;
 
 struct PathState {
-    rng: Rng,
+    stream: SampleStream,
     throughput: Vec3A,
     radiance: Vec3A,
     /// Density of the BSDF sample that made the current ray, for MIS at its hit.
@@ -43,7 +44,7 @@ pub struct Wavefront<'a> {
     backend: &'a dyn Backend,
     pub settings: &'a RenderSettings,
     paths: Vec<PathState>,
-    /// `Rng::pixel_key` of each pixel of the current run.
+    /// `pixel_key` of each pixel of the current run.
     pixel_keys: Vec<u64>,
     /// Live paths: index into `paths`, with the ray each is on and what it hit.
     live: Vec<u32>,
@@ -86,17 +87,17 @@ impl<'a> Wavefront<'a> {
     // renderer in `integrator` compiles its own.
     #[inline(always)]
     pub fn run(&mut self, pixels: &[(u32, u32)], samples: Range<u32>) -> impl Iterator<Item = Vec3A> + '_ {
-        let seed = self.settings.seed;
+        let (seed, sampler) = (self.settings.seed, self.settings.sampler);
         self.paths.clear();
         self.rays.clear();
         self.pixel_keys.clear();
-        self.pixel_keys.extend(pixels.iter().map(|&(x, y)| Rng::pixel_key(seed, y as u64 * self.camera.width as u64 + x as u64)));
+        self.pixel_keys.extend(pixels.iter().map(|&(x, y)| pixel_key(seed, y as u64 * self.camera.width as u64 + x as u64)));
         for sample in samples {
             for (&(x, y), &key) in pixels.iter().zip(&self.pixel_keys) {
-                let rng = Rng::for_sample(key, sample as u64);
-                self.rays.push(self.camera.ray(x, y, rng.get2(DIM_JITTER)));
+                let stream = sampler.stream(key, sample);
+                self.rays.push(self.camera.ray(x, y, stream.get2(DIM_JITTER)));
                 self.paths.push(PathState {
-                    rng,
+                    stream,
                     throughput: Vec3A::ONE,
                     radiance: Vec3A::ZERO,
                     bsdf_pdf: Pdf::Discrete(1.0),
@@ -171,10 +172,10 @@ impl<'a> Wavefront<'a> {
             if depth > settings.max_depth {
                 continue;
             }
-            let rng = state.rng;
+            let stream = state.stream;
             if let Some(dim) = roulette {
                 let survival = state.throughput.max_element().min(MAX_ROULETTE_SURVIVAL);
-                if !(rng.get(dim) < survival) {
+                if !(stream.get(dim) < survival) {
                     continue;
                 }
                 state.throughput /= survival;
@@ -191,8 +192,8 @@ impl<'a> Wavefront<'a> {
 
             if bsdf.lobes().has_smooth() {
                 // Draw only what the collection reads: hashes are a measurable share of a vertex.
-                let u_select = if lights.uses_select_sample() { rng.get(base + DIM_LIGHT_SELECT) } else { 0.0 };
-                let u_point = if lights.uses_point_sample() { rng.get2(base + DIM_LIGHT_POINT) } else { [0.0; 2] };
+                let u_select = if lights.uses_select_sample() { stream.get(base + DIM_LIGHT_SELECT) } else { 0.0 };
+                let u_point = if lights.uses_point_sample() { stream.get2(base + DIM_LIGHT_POINT) } else { [0.0; 2] };
                 let sample = lights.sample(u_select, u_point, it.p.p);
                 if let Some(ls) = sample {
                     let wi = frame.to_local(ls.wi);
@@ -217,8 +218,8 @@ impl<'a> Wavefront<'a> {
             if !continue_paths {
                 continue;
             }
-            let u_lobe = if bsdf.uses_lobe_sample() { rng.get(base + DIM_BSDF_LOBE) } else { 0.0 };
-            let Some(bs) = bsdf.sample(wo, u_lobe, rng.get2(base + DIM_BSDF_DIR)) else {
+            let u_lobe = if bsdf.uses_lobe_sample() { stream.get(base + DIM_BSDF_LOBE) } else { 0.0 };
+            let Some(bs) = bsdf.sample(wo, u_lobe, stream.get2(base + DIM_BSDF_DIR)) else {
                 continue;
             };
             let wi = frame.to_world(bs.wi);

@@ -42,6 +42,7 @@ pub struct RenderFile {
     pub max_depth: Option<u32>,
     pub rr_depth: Option<u32>,
     pub light_select: Option<crate::light::LightSelect>,
+    pub sampler: Option<crate::sampler::Sampler>,
     pub seed: Option<u64>,
 }
 
