@@ -16,6 +16,7 @@ pub mod light;
 pub mod material;
 pub mod plot;
 pub mod progress;
+pub mod sampler;
 pub mod sampling;
 pub mod scene;
 pub mod testing;

@@ -1,13 +1,14 @@
 //! The integrator: passes over the image, each rendering its tiles in parallel as
 //! wavefronts of path segments (`wavefront`), accumulated into a `Film` deterministically.
 
-mod wavefront;
+pub(crate) mod wavefront;
 
 use wavefront::Wavefront;
 use crate::accel::Backend;
 use crate::adaptive::{self, Adaptive};
 use crate::camera::Camera;
 use crate::film::{Accumulator, Estimator, Film, PixelSums};
+use crate::sampler::Sampler;
 use crate::scene::Scene;
 use rayon::prelude::*;
 use std::ops::ControlFlow;
@@ -38,6 +39,7 @@ pub struct RenderSettings {
     pub rr_depth: u32,
     pub seed: u64,
     pub strategy: Strategy,
+    pub sampler: Sampler,
     /// Worker threads; `None` uses every core.
     pub threads: Option<usize>,
     /// Render time budget in seconds: passes stop before it runs out.
@@ -48,7 +50,17 @@ pub struct RenderSettings {
 
 impl Default for RenderSettings {
     fn default() -> Self {
-        RenderSettings { spp: 16, max_depth: 8, rr_depth: 3, seed: 0, strategy: Strategy::Mis, threads: None, time: None, adaptive: None }
+        RenderSettings {
+            spp: 16,
+            max_depth: 8,
+            rr_depth: 3,
+            seed: 0,
+            strategy: Strategy::Mis,
+            sampler: Sampler::default(),
+            threads: None,
+            time: None,
+            adaptive: None,
+        }
     }
 }
 

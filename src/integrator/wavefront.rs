@@ -5,18 +5,21 @@ use super::{RenderSettings, Strategy};
 use crate::accel::{Backend, Coherence, Hit, Ray};
 use crate::camera::Camera;
 use crate::geometry::Frame;
-use crate::sampling::{balance_weight, Pdf, Rng};
+use crate::sampler::{pixel_key, SampleStream};
+use crate::sampling::{balance_weight, Pdf};
 use crate::scene::Scene;
 use glam::Vec3A;
 
-/// Random dimensions: 2 for the pixel jitter, then a fixed block per scattering vertex.
-const CAMERA_DIMS: u32 = 2;
-const DIM_LIGHT_SELECT: u32 = 0;
-const DIM_LIGHT_POINT: u32 = 1;
-const DIM_BSDF_LOBE: u32 = 3;
-const DIM_BSDF_DIR: u32 = 4;
-const DIM_ROULETTE: u32 = 6;
-const DIMS_PER_VERTEX: u32 = 7;
+/// Random dimensions: 2 for the pixel jitter, then a fixed block per scattering vertex
+/// (offsets from its base). A 2-D draw takes two dimensions. The sampler tests read these.
+pub(crate) const DIM_JITTER: u32 = 0;
+pub(crate) const CAMERA_DIMS: u32 = 2;
+pub(crate) const DIM_LIGHT_SELECT: u32 = 0;
+pub(crate) const DIM_LIGHT_POINT: u32 = 1;
+pub(crate) const DIM_BSDF_LOBE: u32 = 3;
+pub(crate) const DIM_BSDF_DIR: u32 = 4;
+pub(crate) const DIM_ROULETTE: u32 = 6;
+pub(crate) const DIMS_PER_VERTEX: u32 = 7;
 
 /// Shadow rays end this fraction of their length short of the light point, so the light's
 /// own surface (or a coplanar one) never occludes it; relative, so scale-invariant.
@@ -25,7 +28,7 @@ const SHADOW_END: f32 = 1.0 - 1e-4;
 const MAX_ROULETTE_SURVIVAL: f32 = 0.95;
 
 struct PathState {
-    rng: Rng,
+    stream: SampleStream,
     throughput: Vec3A,
     radiance: Vec3A,
     /// Density of the BSDF sample that made the current ray, for MIS at its hit.
@@ -40,7 +43,7 @@ pub struct Wavefront<'a> {
     backend: &'a dyn Backend,
     pub settings: &'a RenderSettings,
     paths: Vec<PathState>,
-    /// `Rng::pixel_key` of each pixel of the current run.
+    /// `pixel_key` of each pixel of the current run.
     pixel_keys: Vec<u64>,
     /// Live paths: index into `paths`, with the ray each is on and what it hit.
     live: Vec<u32>,
@@ -84,16 +87,16 @@ impl<'a> Wavefront<'a> {
     // renderer in `integrator` compiles its own.
     #[inline(always)]
     pub fn run(&mut self, pixels: &[(u32, u32)], paths: &[(u32, u32)]) -> impl Iterator<Item = Vec3A> + '_ {
-        let seed = self.settings.seed;
+        let (seed, sampler) = (self.settings.seed, self.settings.sampler);
         self.paths.clear();
         self.rays.clear();
         self.pixel_keys.clear();
-        self.pixel_keys.extend(pixels.iter().map(|&(x, y)| Rng::pixel_key(seed, y as u64 * self.camera.width as u64 + x as u64)));
+        self.pixel_keys.extend(pixels.iter().map(|&(x, y)| pixel_key(seed, y as u64 * self.camera.width as u64 + x as u64)));
         for &(slot, sample) in paths {
             let (x, y) = pixels[slot as usize];
-            let rng = Rng::for_sample(self.pixel_keys[slot as usize], sample as u64);
-            self.rays.push(self.camera.ray(x, y, rng.get2(0)));
-            self.paths.push(PathState { rng, throughput: Vec3A::ONE, radiance: Vec3A::ZERO, bsdf_pdf: Pdf::Discrete(1.0), origin: Vec3A::ZERO });
+            let stream = sampler.stream(self.pixel_keys[slot as usize], sample);
+            self.rays.push(self.camera.ray(x, y, stream.get2(DIM_JITTER)));
+            self.paths.push(PathState { stream, throughput: Vec3A::ONE, radiance: Vec3A::ZERO, bsdf_pdf: Pdf::Discrete(1.0), origin: Vec3A::ZERO });
         }
         self.live.clear();
         self.live.extend(0..self.paths.len() as u32);
@@ -162,10 +165,10 @@ impl<'a> Wavefront<'a> {
             if depth > settings.max_depth {
                 continue;
             }
-            let rng = state.rng;
+            let stream = state.stream;
             if let Some(dim) = roulette {
                 let survival = state.throughput.max_element().min(MAX_ROULETTE_SURVIVAL);
-                if !(rng.get(dim) < survival) {
+                if !(stream.get(dim) < survival) {
                     continue;
                 }
                 state.throughput /= survival;
@@ -182,8 +185,8 @@ impl<'a> Wavefront<'a> {
 
             if bsdf.lobes().has_smooth() {
                 // Draw only what the collection reads: hashes are a measurable share of a vertex.
-                let u_select = if lights.uses_select_sample() { rng.get(base + DIM_LIGHT_SELECT) } else { 0.0 };
-                let u_point = if lights.uses_point_sample() { rng.get2(base + DIM_LIGHT_POINT) } else { [0.0; 2] };
+                let u_select = if lights.uses_select_sample() { stream.get(base + DIM_LIGHT_SELECT) } else { 0.0 };
+                let u_point = if lights.uses_point_sample() { stream.get2(base + DIM_LIGHT_POINT) } else { [0.0; 2] };
                 let sample = lights.sample(u_select, u_point, it.p.p);
                 if let Some(ls) = sample {
                     let wi = frame.to_local(ls.wi);
@@ -208,8 +211,8 @@ impl<'a> Wavefront<'a> {
             if !continue_paths {
                 continue;
             }
-            let u_lobe = if bsdf.uses_lobe_sample() { rng.get(base + DIM_BSDF_LOBE) } else { 0.0 };
-            let Some(bs) = bsdf.sample(wo, u_lobe, rng.get2(base + DIM_BSDF_DIR)) else {
+            let u_lobe = if bsdf.uses_lobe_sample() { stream.get(base + DIM_BSDF_LOBE) } else { 0.0 };
+            let Some(bs) = bsdf.sample(wo, u_lobe, stream.get2(base + DIM_BSDF_DIR)) else {
                 continue;
             };
             let wi = frame.to_world(bs.wi);
