@@ -91,7 +91,7 @@ impl PixelSums {
     pub fn add(&mut self, l: Vec3A) -> bool {
         let finite = l.is_finite();
         let l = if finite { l.as_dvec3() } else { DVec3::ZERO };
-        if self.count() % DECISION_EVERY == 0 {
+        if self.count().is_multiple_of(DECISION_EVERY) {
             self.decision.add(l);
         } else {
             self.estimate.add(l);
@@ -278,8 +278,11 @@ fn write_png(film: &Film, path: &Path, exposure: f32) -> Result<(), String> {
         .map_err(|e| e.to_string())
 }
 
-/// Reads the channels of an EXR's first layer by name, each row-major.
-pub fn read_exr_channels(path: &Path) -> Result<(u32, u32, Vec<(String, Vec<f32>)>), Error> {
+/// Named channels, each row-major.
+pub type Channels = Vec<(String, Vec<f32>)>;
+
+/// Reads the channels of an EXR's first layer by name.
+pub fn read_exr_channels(path: &Path) -> Result<(u32, u32, Channels), Error> {
     use exr::prelude::*;
     let image = read().no_deep_data().largest_resolution_level().all_channels().first_valid_layer().all_attributes().from_file(path)
         .map_err(|e| crate::error::Error::at(path, format!("cannot read EXR: {e}")))?;

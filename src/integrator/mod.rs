@@ -308,10 +308,12 @@ fn render_tile_for_cpu(wave: &mut Wavefront, pixels: &[(u32, u32)], sums: &mut [
 mod isa {
     use super::*;
 
+    pub type TileRenderer = unsafe fn(&mut Wavefront, &[(u32, u32)], &mut [PixelSums], &[u32]) -> TileResult;
+
     /// One compiled copy of `render_tile`. `render` may be called only where `supported()`.
     pub struct Copy {
         pub supported: fn() -> bool,
-        pub render: unsafe fn(&mut Wavefront, &[(u32, u32)], &mut [PixelSums], &[u32]) -> TileResult,
+        pub render: TileRenderer,
     }
 
     /// A copy whose run-time check and compile-time features come from one list, so the
