@@ -8,42 +8,11 @@
 
 mod common;
 
-use common::{render_with, scene_path};
+use common::{reference, render_with, scene_path, Reference};
 use fastpt::accel::BackendKind;
-use fastpt::film::{read_exr_rgb, Film};
+use fastpt::film::Film;
 use fastpt::testing::{sidak_alpha, two_sided_p_value};
 use glam::Vec3A;
-use std::path::Path;
-
-struct Reference {
-    width: usize,
-    mean: Vec<Vec3A>,
-    stderr: Vec<Vec3A>,
-}
-
-fn reference(name: &str) -> Reference {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name);
-    let (width, _, mean) = read_exr_rgb(&path, "").unwrap();
-    let (_, _, stderr) = read_exr_rgb(&path, "stderr.").unwrap();
-    Reference { width: width as usize, mean, stderr }
-}
-
-impl Reference {
-    /// The reference at half the resolution: with a box filter a pixel is the mean of the four
-    /// it covers.
-    fn halved(&self) -> Reference {
-        let (w, h) = (self.width / 2, self.mean.len() / self.width / 2);
-        let (mut mean, mut stderr) = (Vec::new(), Vec::new());
-        for y in 0..h {
-            for x in 0..w {
-                let quad = [(2 * y) * self.width + 2 * x, (2 * y) * self.width + 2 * x + 1, (2 * y + 1) * self.width + 2 * x, (2 * y + 1) * self.width + 2 * x + 1];
-                mean.push(quad.iter().map(|&i| self.mean[i]).sum::<Vec3A>() / 4.0);
-                stderr.push(quad.iter().map(|&i| self.stderr[i] * self.stderr[i]).sum::<Vec3A>().powf(0.5) / 4.0);
-            }
-        }
-        Reference { width: w, mean, stderr }
-    }
-}
 
 /// The standard error of `film` and the reference together at pixel `i`, channel `c`. Both
 /// renderers hold a directly seen light's Ke exactly only to float rounding (Mitsuba's RGB

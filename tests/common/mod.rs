@@ -85,3 +85,33 @@ pub fn icosphere(levels: u32, radius: f32, centre: Vec3A) -> (Vec<Vec3A>, Vec<[u
     (positions.iter().map(|p| centre + radius * *p).collect(), faces)
 }
 
+/// A Mitsuba reference from tests/data (scripts/mitsuba-reference): mean and standard error.
+pub struct Reference {
+    pub width: usize,
+    pub mean: Vec<Vec3A>,
+    pub stderr: Vec<Vec3A>,
+}
+
+pub fn reference(name: &str) -> Reference {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name);
+    let (width, _, mean) = fastpt::film::read_exr_rgb(&path, "").unwrap();
+    let (_, _, stderr) = fastpt::film::read_exr_rgb(&path, "stderr.").unwrap();
+    Reference { width: width as usize, mean, stderr }
+}
+
+impl Reference {
+    /// The reference at half the resolution: with a box filter a pixel is the mean of the four
+    /// it covers.
+    pub fn halved(&self) -> Reference {
+        let (w, h) = (self.width / 2, self.mean.len() / self.width / 2);
+        let (mut mean, mut stderr) = (Vec::new(), Vec::new());
+        for y in 0..h {
+            for x in 0..w {
+                let quad = [(2 * y) * self.width + 2 * x, (2 * y) * self.width + 2 * x + 1, (2 * y + 1) * self.width + 2 * x, (2 * y + 1) * self.width + 2 * x + 1];
+                mean.push(quad.iter().map(|&i| self.mean[i]).sum::<Vec3A>() / 4.0);
+                stderr.push(quad.iter().map(|&i| self.stderr[i] * self.stderr[i]).sum::<Vec3A>().powf(0.5) / 4.0);
+            }
+        }
+        Reference { width: w, mean, stderr }
+    }
+}
