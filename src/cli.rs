@@ -48,6 +48,9 @@ pub enum Command {
     },
     /// Measure an EXR against a reference EXR: RMSE, relMSE, MAE and max error per channel.
     Compare(crate::compare::Args),
+    /// Error against a reference as samples or time grow, per variant: a CSV, a log-log plot
+    /// and efficiencies (`fastpt converge --help` lists its flags).
+    Converge(crate::converge::Args),
 }
 
 #[derive(clap::Args, Debug, Clone)]
@@ -138,8 +141,9 @@ pub struct Options {
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,
-    /// Direct-light estimator (for testing that all three agree).
-    #[arg(long, value_enum, default_value_t = Strategy::Mis, hide = true)]
+    /// Direct-light estimator: MIS of light and BSDF sampling, or either alone (all three
+    /// converge to the same image; compare their noise with `fastpt converge`).
+    #[arg(long, value_enum, default_value_t = Strategy::Mis)]
     pub strategy: Strategy,
     /// Acceleration-structure build quality.
     #[arg(long, value_enum, default_value_t = Quality::Medium)]
@@ -442,6 +446,7 @@ pub fn main() -> i32 {
     let result = match &cli.command {
         Some(Command::Bench { rays, rounds, render }) => bench(render, *rays, *rounds),
         Some(Command::Compare(args)) => return crate::compare::main(args),
+        Some(Command::Converge(args)) => return crate::converge::main(args),
         None => run(&cli.render),
     };
     match result {

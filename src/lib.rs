@@ -8,6 +8,7 @@ pub mod bsdf;
 pub mod camera;
 pub mod cli;
 pub mod compare;
+pub mod converge;
 pub mod error;
 pub mod film;
 pub mod geometry;

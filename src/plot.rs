@@ -50,6 +50,83 @@ pub fn write_png(path: &Path, (width, height): (u32, u32), draw: impl FnOnce(&Ca
     })
 }
 
+/// One named curve of a log-log plot; points with a non-positive coordinate are left out.
+pub struct Curve {
+    pub name: String,
+    pub points: Vec<(f64, f64)>,
+}
+
+/// What a log-log plot shows besides its curves.
+pub struct LogLog<'a> {
+    pub title: &'a str,
+    pub x_label: &'a str,
+    pub y_label: &'a str,
+    /// A dashed reference line `(x0, y0, slope)`: y = y0·(x/x0)^slope across the plot.
+    pub guide: Option<(f64, f64, f64)>,
+}
+
+/// The range that `values` span, widened by a fifth of a decade each way so that markers on
+/// the edge stay inside; a decade around a single value.
+fn log_range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
+    let (lo, hi) = values.filter(|v| *v > 0.0 && v.is_finite()).fold((f64::MAX, f64::MIN), |(lo, hi), v| (lo.min(v), hi.max(v)));
+    if lo > hi {
+        return 0.1..10.0;
+    }
+    let pad = if hi / lo < 1.01 { 10f64.sqrt() } else { 10f64.powf(0.2) };
+    lo / pad..hi * pad
+}
+
+/// Draws `curves` as lines with markers on log-log axes, each in its own colour with a legend
+/// entry, and writes the PNG (`write_png`).
+pub fn write_log_log(path: &Path, size: (u32, u32), plot: &LogLog, curves: &[Curve]) -> Result<(), Error> {
+    let positive = |&&(x, y): &&(f64, f64)| x > 0.0 && y > 0.0 && x.is_finite() && y.is_finite();
+    let all = || curves.iter().flat_map(|c| c.points.iter().filter(positive));
+    let (x_range, y_range) = (log_range(all().map(|p| p.0)), log_range(all().map(|p| p.1)));
+    // Evenly spaced along viridis but short of its light yellow end, which is hard to see on white.
+    let colour_of = |i: usize| colour(if curves.len() < 2 { 0.0 } else { 0.85 * i as f64 / (curves.len() - 1) as f64 });
+    write_png(path, size, |canvas| {
+        let mut chart = ChartBuilder::on(canvas)
+            .caption(plot.title, (FONT, 18))
+            .margin(16)
+            .x_label_area_size(44)
+            .y_label_area_size(72)
+            .build_cartesian_2d(x_range.clone().log_scale(), y_range.clone().log_scale())?;
+        chart
+            .configure_mesh()
+            .x_desc(plot.x_label)
+            .y_desc(plot.y_label)
+            .x_label_formatter(&|x| format!("{x:.3}"))
+            .y_label_formatter(&|y| format!("{y:.1e}"))
+            .label_style((FONT, 13))
+            .axis_desc_style((FONT, 14))
+            .draw()?;
+        if let Some((x0, y0, slope)) = plot.guide {
+            let ends = [x_range.start, x_range.end].map(|x| (x, y0 * (x / x0).powf(slope)));
+            chart
+                .draw_series([plotters::element::DashedPathElement::new(ends, 6, 4, BLACK.mix(0.6).stroke_width(1))])?
+                .label(format!("slope {slope}"))
+                .legend(|(x, y)| plotters::element::DashedPathElement::new([(x, y), (x + 20, y)], 4, 3, BLACK.mix(0.6)));
+        }
+        for (i, curve) in curves.iter().enumerate() {
+            let style = colour_of(i).stroke_width(2);
+            let points: Vec<(f64, f64)> = curve.points.iter().filter(positive).copied().collect();
+            chart
+                .draw_series([PathElement::new(points.clone(), style)])?
+                .label(&curve.name)
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], style));
+            chart.draw_series(points.iter().map(|&p| Circle::new(p, 4, style.filled())))?;
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font((FONT, 13))
+            .draw()?;
+        Ok(())
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
