@@ -42,7 +42,7 @@ pub struct Flags {
     #[arg(long, value_parser = parse_times, value_name = "S,S,...")]
     pub times: Option<List<f64>>,
     /// The reference image (EXR; its main RGB layer), of the render's size.
-    #[arg(long, value_name = "REF.exr", required_unless_present = "reference_spp", conflicts_with = "reference_spp")]
+    #[arg(long, value_name = "REF.exr", conflicts_with = "reference_spp")]
     pub reference: Option<PathBuf>,
     /// Render the reference first, with this spp, the base flags and seed + 1000, and write it
     /// to `<CSV stem>-reference.exr`.
