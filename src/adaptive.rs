@@ -23,7 +23,7 @@
 //! Only the decision buffer decides, and adaptive images average only the estimate buffer, so
 //! a pixel's count is independent of the samples it averages: its mean stays unbiased.
 
-use crate::film::{pooled, pooled_variance, Accumulator, Moments, PixelSums};
+use crate::film::{neighbourhood, pooled, pooled_variance, Accumulator, Moments, PixelSums};
 use glam::DVec3;
 
 /// The adaptive-sampling settings; the names are those of the flags and scene-file keys.
@@ -83,12 +83,7 @@ pub fn check(film: &Accumulator, settings: &Adaptive, max_spp: u32) -> Check {
         .collect();
     let converged = unconverged.iter().filter(|&&u| !u).count();
     let active = (0..w * h)
-        .map(|i| {
-            let (x, y) = (i % w, i / w);
-            let neighbourhood = y.saturating_sub(1)..(y + 2).min(h);
-            let noisy = neighbourhood.into_iter().any(|ny| (x.saturating_sub(1)..(x + 2).min(w)).any(|nx| unconverged[ny * w + nx]));
-            noisy && film.pixels[i].count() < max_spp
-        })
+        .map(|i| neighbourhood(i, w, h).any(|j| unconverged[j]) && film.pixels[i].count() < max_spp)
         .collect();
     Check { errors, active, converged }
 }

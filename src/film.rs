@@ -157,15 +157,21 @@ pub fn pooled_variance(width: u32, height: u32, moments: &[Moments]) -> Vec<DVec
     pooled(width, height, &moments.iter().map(Moments::variance).collect::<Vec<_>>())
 }
 
+/// The row-major indices of pixel `i`'s 3×3 neighbourhood inside a `w`×`h` image, itself
+/// included.
+pub fn neighbourhood(i: usize, w: usize, h: usize) -> impl Iterator<Item = usize> {
+    let (x, y) = (i % w, i / w);
+    let xs = x.saturating_sub(1)..(x + 2).min(w);
+    (y.saturating_sub(1)..(y + 2).min(h)).flat_map(move |ny| xs.clone().map(move |nx| ny * w + nx))
+}
+
 /// Each pixel's `values` averaged over its 3×3 neighbourhood inside the image.
 pub fn pooled(width: u32, height: u32, own: &[DVec3]) -> Vec<DVec3> {
     let (w, h) = (width as usize, height as usize);
     (0..w * h)
         .map(|i| {
-            let (x, y) = (i % w, i / w);
-            let (xs, ys) = (x.saturating_sub(1)..(x + 2).min(w), y.saturating_sub(1)..(y + 2).min(h));
-            let count = (xs.len() * ys.len()) as f64;
-            ys.flat_map(|ny| xs.clone().map(move |nx| ny * w + nx)).map(|j| own[j]).sum::<DVec3>() / count
+            let (sum, count) = neighbourhood(i, w, h).fold((DVec3::ZERO, 0.0), |(s, n), j| (s + own[j], n + 1.0));
+            sum / count
         })
         .collect()
 }
