@@ -61,6 +61,7 @@ pub fn pixel_error(p: &PixelSums, variance: DVec3, floor: f32) -> f64 {
 pub struct Check {
     /// Each pixel's estimated error (`pixel_error`).
     pub errors: Vec<f64>,
+    pub variances: Vec<DVec3>,
     pub active: Vec<bool>,
     pub converged: usize,
 }
@@ -85,7 +86,7 @@ pub fn check(film: &Accumulator, settings: &Adaptive, max_spp: u32) -> Check {
     let active = (0..w * h)
         .map(|i| neighbourhood(i, w, h).any(|j| unconverged[j]) && film.pixels[i].count() < max_spp)
         .collect();
-    Check { errors, active, converged }
+    Check { errors, variances: variance, active, converged }
 }
 
 #[cfg(test)]
@@ -96,7 +97,7 @@ mod tests {
     fn pixel(values: &[f32]) -> PixelSums {
         let mut p = PixelSums::default();
         for &v in values {
-            p.add(Vec3A::splat(v));
+            p.add(Vec3A::splat(v), 1);
         }
         p
     }

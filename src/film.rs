@@ -7,9 +7,12 @@ use glam::{DVec3, Vec3A};
 use std::path::{Path, PathBuf};
 
 /// Every `DECISION_EVERY`-th sample of a pixel (indices ≡ 0 modulo it) goes to the decision
-/// buffer, which adaptive sampling alone reads to decide when a pixel stops; the others form
-/// the estimate buffer. An adaptive image averages only the estimate buffer, whose samples
-/// never influenced their own count, so stopping cannot bias it (Kirk and Arvo 1991).
+/// buffer, which adaptive sampling alone reads to decide when a pixel stops and where samples
+/// go; the others form the estimate buffer. An adaptive image averages only the estimate
+/// buffer, whose samples never influenced their own count, so stopping cannot bias it (Kirk
+/// and Arvo 1991). A smaller share does not calibrate: with every 4th sample deciding only up
+/// to 256 spp and every 16th after, the caustic calibration test fell to 92.8% of normalized
+/// errors within ±2 (heavy-tailed pixels stopped before their rare paths had shown up).
 pub const DECISION_EVERY: u32 = 4;
 
 /// Running sums of one buffer's samples, in f64 so a long render loses no precision.
@@ -76,6 +79,8 @@ impl Moments {
 pub struct PixelSums {
     pub decision: Moments,
     pub estimate: Moments,
+    /// Rays the pixel's samples traced: what its samples cost, for adaptive sampling.
+    pub rays: u64,
 }
 
 impl PixelSums {
@@ -85,10 +90,11 @@ impl PixelSums {
         self.decision.count + self.estimate.count
     }
 
-    /// Adds the next sample (index `count()`); a non-finite value counts as zero and returns
-    /// false.
+    /// Adds the next sample (index `count()`), whose path traced `rays` rays; a non-finite
+    /// value counts as zero and returns false.
     #[inline]
-    pub fn add(&mut self, l: Vec3A) -> bool {
+    pub fn add(&mut self, l: Vec3A, rays: u32) -> bool {
+        self.rays += rays as u64;
         let finite = l.is_finite();
         let l = if finite { l.as_dvec3() } else { DVec3::ZERO };
         if self.count().is_multiple_of(DECISION_EVERY) {
@@ -382,9 +388,9 @@ mod tests {
     fn samples_split_between_the_buffers_in_index_order() {
         let mut p = PixelSums::default();
         for i in 0..10 {
-            assert!(p.add(Vec3A::splat(i as f32)));
+            assert!(p.add(Vec3A::splat(i as f32), 1));
         }
-        assert!(!p.add(Vec3A::splat(f32::NAN)), "non-finite samples are reported");
+        assert!(!p.add(Vec3A::splat(f32::NAN), 1), "non-finite samples are reported");
         // Indices 0, 4 and 8 decide; the others (and the zeroed NaN at 10) estimate.
         assert_eq!(p.decision.count, 3);
         assert_eq!(p.decision.sum, DVec3::splat(12.0));
@@ -425,7 +431,7 @@ mod tests {
         assert!((pooled[0].x - (0.0 + 2.0 + 6.0 + 8.0) / 4.0).abs() < 1e-9);
         assert!((pooled[1].x - 30.0 / 6.0).abs() < 1e-9);
         assert!((pooled[5].x - (2.0 + 4.0 + 8.0 + 10.0) / 4.0).abs() < 1e-9);
-        let acc = Accumulator { width: 3, height: 2, pixels: moments.iter().map(|&m| PixelSums { decision: Moments::default(), estimate: m }).collect() };
+        let acc = Accumulator { width: 3, height: 2, pixels: moments.iter().map(|&m| PixelSums { decision: Moments::default(), estimate: m, rays: 0 }).collect() };
         let film = acc.film(Estimator::EstimateBuffer);
         assert!((film.variance_of_mean[0].x as f64 - pooled[0].x / 2.0).abs() < 1e-6, "pooled variance over the pixel's own count");
     }

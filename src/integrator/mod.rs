@@ -105,6 +105,11 @@ pub enum Progress<'a> {
 }
 
 const TILE: u32 = 16;
+/// See `relmse_optimal`.
+const POOLED_WEIGHT: f64 = 16.0;
+const ALLOCATION_RANGE: f64 = 2.0;
+/// Jobs per worker thread a pass is cut into at least (see `jobs`).
+const JOBS_PER_THREAD: u64 = 16;
 /// Paths in flight per tile pass: large enough for full packets, small enough for cache.
 const WAVEFRONT_PATHS: u32 = 4096;
 /// The longest a pass may be planned to take, as a fraction of a time budget, so that a
@@ -165,35 +170,28 @@ pub fn render_observed(
         let pass_start = Instant::now();
         let rays = AtomicU64::new(0);
         let non_finite = AtomicU64::new(0);
+        let pass_samples: u64 = counts.iter().map(|&c| c as u64).sum();
+        let jobs = jobs(&tiles, w, h, &counts, pass_samples / (JOBS_PER_THREAD * pool.current_num_threads() as u64));
         let (film_ref, counts_ref) = (&film, &counts);
         let results: Vec<Vec<(u32, PixelSums)>> = pool.install(|| {
-            tiles
-                .par_iter()
-                // One tile per job, so an idle thread can always steal the next tile.
+            jobs.par_iter()
+                // One job at a time, so an idle thread can always steal the next one.
                 .with_max_len(1)
-                .map(|&(x0, y0)| {
+                .map(|pixels| {
                     let index = |&(x, y): &(u32, u32)| (y * w + x) as usize;
-                    let pixels: Vec<(u32, u32)> = crate::camera::pixels_in_blocks(x0..(x0 + TILE).min(w), y0..(y0 + TILE).min(h))
-                        .into_iter()
-                        .filter(|p| counts_ref[index(p)] > 0)
-                        .collect();
-                    if pixels.is_empty() {
-                        return Vec::new();
-                    }
                     let mut sums: Vec<PixelSums> = pixels.iter().map(|p| film_ref.pixels[index(p)]).collect();
-                    let tile_counts: Vec<u32> = pixels.iter().map(|p| counts_ref[index(p)]).collect();
-                    // Each worker keeps its wavefront's buffers from tile to tile: allocating
+                    let job_counts: Vec<u32> = pixels.iter().map(|p| counts_ref[index(p)]).collect();
+                    // Each worker keeps its wavefront's buffers from job to job: allocating
                     // them afresh per tile cost about 100 page faults and a regrowth of every buffer.
                     let mut wave = waves[rayon::current_thread_index().unwrap_or(0)].lock().unwrap_or_else(|e| e.into_inner());
-                    let tile = render_tile_for_cpu(&mut wave, &pixels, &mut sums, &tile_counts);
+                    let tile = render_tile_for_cpu(&mut wave, pixels, &mut sums, &job_counts);
                     rays.fetch_add(tile.rays, Ordering::Relaxed);
                     non_finite.fetch_add(tile.non_finite, Ordering::Relaxed);
-                    progress(Progress::Samples(tile_counts.iter().map(|&c| c as u64).sum()));
+                    progress(Progress::Samples(job_counts.iter().map(|&c| c as u64).sum()));
                     pixels.iter().zip(sums).map(|(&(x, y), s)| (y * w + x, s)).collect()
                 })
                 .collect()
         });
-        let pass_samples: u64 = counts.iter().map(|&c| c as u64).sum();
         for (index, sums) in results.into_iter().flatten() {
             film.pixels[index as usize] = sums;
         }
@@ -222,17 +220,46 @@ pub fn render_observed(
     Ok((film, stats))
 }
 
+/// A pass's work: the pixels of each tile that take samples, in the tile's coherent order,
+/// cut into runs of about `most` samples (but never less than a wavefront), so that no one
+/// job holds the pass up when adaptive counts pile up in a few tiles. Each pixel's samples
+/// stay in one job, so they are still added in index order.
+fn jobs(tiles: &[(u32, u32)], w: u32, h: u32, counts: &[u32], most: u64) -> Vec<Vec<(u32, u32)>> {
+    let most = most.max(WAVEFRONT_PATHS as u64);
+    let mut jobs = Vec::new();
+    for &(x0, y0) in tiles {
+        let (mut job, mut samples) = (Vec::new(), 0);
+        for p in crate::camera::pixels_in_blocks(x0..(x0 + TILE).min(w), y0..(y0 + TILE).min(h)) {
+            let count = counts[(p.1 * w + p.0) as usize] as u64;
+            if count == 0 {
+                continue;
+            }
+            if samples > 0 && samples + count > most {
+                jobs.push(std::mem::take(&mut job));
+                samples = 0;
+            }
+            job.push(p);
+            samples += count;
+        }
+        if !job.is_empty() {
+            jobs.push(job);
+        }
+    }
+    jobs
+}
+
 /// Samples each pixel takes in the next pass (0: none), or `None` when the render is done.
 /// * Without a target every pixel takes the same number, doubling the samples so far (1, 1,
 ///   2, 4, …: early images come quickly) up to `--spp`.
 /// * With a target, pixels double up to `min_spp`; after that each active pixel takes what its
 ///   estimated error says it needs to meet the target, `n·((e/E)² − 1)`, but at least a quarter
 ///   and at most all of its `n` samples so far (a noisy estimate neither stalls the pixel nor
-///   sends it far past its need), rounded up to whole decision groups, and never past `--spp`.
-/// * A time budget scales every pixel's share down alike, to what the measured rate fits into
-///   the time left (and at most `MAX_PASS_FRACTION` of the budget), so the samples left go
-///   where the estimated error is highest; it ends the render when not one more sample fits.
-///   The first pass always runs, so every pixel has at least one sample.
+///   sends it far past its need), and never past `--spp`.
+/// * A time budget sizes each pass to what the measured rate fits into the time left (and at
+///   most `MAX_PASS_FRACTION` of the budget); it ends the render when not one more sample
+///   fits. Without a target every pixel's share shrinks alike. With one, the pass's samples go
+///   to the active pixels as `relmse_optimal` says. The first pass always runs, so every
+///   pixel has at least one sample.
 fn next_pass(
     settings: &RenderSettings,
     film: &Accumulator,
@@ -240,8 +267,15 @@ fn next_pass(
     elapsed: f64,
     sample_seconds: Option<f64>,
 ) -> Option<Vec<u32>> {
-    let group = crate::film::DECISION_EVERY;
+    let budget = match (settings.time, sample_seconds) {
+        (Some(time), Some(seconds)) => Some((time - elapsed).min(time * MAX_PASS_FRACTION) / seconds),
+        _ => None,
+    };
+    let doubling = |n: u32, min_spp: u32| n.max(1).min(min_spp - n);
     let mut counts: Vec<u32> = match (&settings.adaptive, check) {
+        (Some(adaptive), Some(check)) if budget.is_some() && film.pixels.iter().all(|p| p.count() >= adaptive.min_spp) => {
+            return Some(relmse_optimal(film, check, adaptive, settings.spp, budget?)).filter(|c| c.iter().any(|&c| c > 0));
+        }
         (Some(adaptive), Some(check)) => film
             .pixels
             .iter()
@@ -251,10 +285,10 @@ fn next_pass(
                 let wanted = if !active {
                     0
                 } else if n < adaptive.min_spp {
-                    n.max(1).min(adaptive.min_spp - n)
+                    doubling(n, adaptive.min_spp)
                 } else {
                     let need = n as f64 * ((error / adaptive.target_error as f64).powi(2) - 1.0);
-                    (need.clamp((n / 4) as f64, n as f64) as u32).next_multiple_of(group)
+                    need.clamp((n / 4).max(1) as f64, n as f64) as u32
                 };
                 wanted.min(settings.spp.saturating_sub(n))
             })
@@ -263,7 +297,7 @@ fn next_pass(
         _ => {
             let n = film.pixels[0].count();
             let wanted = match &settings.adaptive {
-                Some(adaptive) => n.max(1).min(adaptive.min_spp - n),
+                Some(adaptive) => doubling(n, adaptive.min_spp),
                 None => n.max(1),
             };
             vec![wanted.min(settings.spp.saturating_sub(n)); film.pixels.len()]
@@ -273,9 +307,8 @@ fn next_pass(
     if work == 0 {
         return None;
     }
-    if let (Some(budget), Some(seconds)) = (settings.time, sample_seconds) {
-        let time = (budget - elapsed).min(budget * MAX_PASS_FRACTION);
-        let scale = time / (seconds * work as f64);
+    if let Some(budget) = budget {
+        let scale = budget / work as f64;
         if scale < 1.0 {
             counts.iter_mut().for_each(|c| *c = (*c as f64 * scale) as u32);
             if counts.iter().all(|&c| c == 0) {
@@ -284,6 +317,65 @@ fn next_pass(
         }
     }
     Some(counts)
+}
+
+/// Shares `budget` samples among the active pixels so as to lower the image's relMSE the
+/// most for the time they take. A pixel whose samples have relative standard deviation `r`
+/// and cost `c` each (its rays per sample) adds `r²/n` to the relMSE and `c·n` to the time;
+/// for a fixed time the sum is least with `n ∝ r/√c` (Lagrange; Neyman allocation with
+/// costs), against `n ∝ r²` for an equal error everywhere, which is only as good as uniform
+/// sampling. So each pixel is filled up towards `α·r/√c`, with `α` the largest that `budget`
+/// pays for: pixels already past their share wait. A pixel takes at most its `n` samples so
+/// far and never goes past `--spp`.
+///
+/// `r` is an estimate, and heavy-tailed pixels make it a poor one (a caustic's decision
+/// buffer either has not met its rare bright paths yet, or is dominated by one), so:
+/// * the variance behind it is the pixel's own decision-buffer variance shrunk towards the
+///   3×3-pooled one, with the pooled estimate counting as `POOLED_WEIGHT` samples (pooled
+///   alone smears an edge's variance onto its flat neighbours; own alone starves caustics);
+/// * `r/√c` is clamped to within `ALLOCATION_RANGE` times its image mean, so a wrong estimate
+///   costs a pixel at most that factor of the error uniform sampling would give it.
+/// Measured on `cornell-glass` at equal time, without the clamp this allocation had 1.6× the
+/// relMSE of uniform sampling; with it, 1.15× (see docs/TRADEOFF.md).
+fn relmse_optimal(film: &Accumulator, check: &adaptive::Check, adaptive: &Adaptive, spp: u32, budget: f64) -> Vec<u32> {
+    let floor = adaptive.error_floor as f64;
+    let deviations: Vec<f64> = film
+        .pixels
+        .iter()
+        .zip(&check.variances)
+        .map(|(p, &pooled)| {
+            let nd = p.decision.count as f64;
+            let variance = (p.decision.variance() * nd + pooled * POOLED_WEIGHT) / (nd + POOLED_WEIGHT);
+            let m = p.decision.mean();
+            let r = (variance / (m * m + floor * floor)).element_sum().sqrt();
+            r / (p.rays as f64 / p.count() as f64).sqrt()
+        })
+        .collect();
+    let active: Vec<f64> = deviations.iter().zip(&check.active).filter(|&(r, &a)| a && r.is_finite()).map(|(&r, _)| r).collect();
+    let mean = active.iter().sum::<f64>() / active.len().max(1) as f64;
+    let deviations: Vec<f64> = deviations.iter().map(|r| r.clamp(mean / ALLOCATION_RANGE, mean * ALLOCATION_RANGE)).collect();
+    let shares = |alpha: f64| -> Vec<u32> {
+        film.pixels
+            .iter()
+            .zip(check.active.iter().zip(&deviations))
+            .map(|(p, (&active, &r))| {
+                let n = p.count();
+                let most = n.min(spp.saturating_sub(n)) as f64;
+                if active { (alpha * r - n as f64).clamp(0.0, most) as u32 } else { 0 }
+            })
+            .collect()
+    };
+    let total = |c: &[u32]| c.iter().map(|&c| c as f64).sum::<f64>();
+    let (mut lo, mut hi) = (0.0, 1.0);
+    while total(&shares(hi)) < budget && hi < 1e30 {
+        lo = hi;
+        hi *= 2.0;
+    }
+    for _ in 0..64 {
+        let mid = 0.5 * (lo + hi);
+        if total(&shares(mid)) <= budget { lo = mid } else { hi = mid }
+    }
+    shares(lo)
 }
 
 struct TileResult {
@@ -357,8 +449,8 @@ fn render_tile(wave: &mut Wavefront, pixels: &[(u32, u32)], sums: &mut [PixelSum
         .collect();
     let mut non_finite = 0;
     for wave_paths in paths.chunks(WAVEFRONT_PATHS as usize) {
-        for (&(slot, _), l) in wave_paths.iter().zip(wave.run(pixels, wave_paths)) {
-            non_finite += !sums[slot as usize].add(l) as u64;
+        for (&(slot, _), (l, rays)) in wave_paths.iter().zip(wave.run(pixels, wave_paths)) {
+            non_finite += !sums[slot as usize].add(l, rays) as u64;
         }
     }
     TileResult { rays: std::mem::take(&mut wave.rays_traced), non_finite }
@@ -375,6 +467,71 @@ mod tests {
     fn bits(sums: &[PixelSums]) -> Vec<u64> {
         let b = |m: &crate::film::Moments| [m.sum.to_array(), m.sum_sq.to_array()].concat().into_iter().map(f64::to_bits);
         sums.iter().flat_map(|s| b(&s.decision).chain(b(&s.estimate))).collect()
+    }
+
+    /// A pixel of `n` samples whose decision buffer alternates `mean ± spread` (per-sample
+    /// variance `spread²·d/(d−1)` over `d` decision samples) and whose samples each traced `rays`.
+    fn pixel(n: u32, mean: f32, spread: f32, rays: u32) -> PixelSums {
+        let mut p = PixelSums::default();
+        for i in 0..n {
+            let sign = if (i / crate::film::DECISION_EVERY) % 2 == 0 { 1.0 } else { -1.0 };
+            p.add(glam::Vec3A::splat(mean + sign * spread), rays);
+        }
+        p
+    }
+
+    #[test]
+    fn a_time_budget_goes_to_pixels_in_proportion_to_deviation_over_root_cost() {
+        let adaptive = Adaptive { target_error: 1e-6, error_floor: 0.1, min_spp: 8 };
+        // Relative deviations 1 : 2 : 2 (costs 1, 1, 4: r/√c 1 : 2 : 1) and one 10×, clamped
+        // to twice the mean.
+        let mut film = Accumulator::new(4, 1);
+        film.pixels = vec![pixel(64, 1.0, 1.0, 1), pixel(64, 1.0, 2.0, 1), pixel(64, 1.0, 2.0, 4), pixel(64, 1.0, 10.0, 1)];
+        let check = adaptive::Check {
+            errors: vec![0.0; 4],
+            // Pooled variances equal to the pixels' own, so the shrinkage changes nothing.
+            variances: film.pixels.iter().map(|p| p.decision.variance()).collect(),
+            active: vec![true; 4],
+            converged: 0,
+        };
+        let deviation = |p: &PixelSums| p.decision.variance().x.sqrt() / (1.0f64 + 0.01).sqrt() / (p.rays as f64 / p.count() as f64).sqrt();
+        let d: Vec<f64> = film.pixels.iter().map(deviation).collect();
+        let mean = d.iter().sum::<f64>() / 4.0;
+        let expected: Vec<f64> = d.iter().map(|r| r.clamp(mean / ALLOCATION_RANGE, mean * ALLOCATION_RANGE)).collect();
+        let shares = relmse_optimal(&film, &check, &adaptive, 1 << 20, 100.0);
+        let total: u32 = shares.iter().sum();
+        assert!((97..=100).contains(&total), "{total} of 100 samples shared: {shares:?}");
+        // The clamped r/√c are 1.75, 2, 1.75 and 7 (×d[0]): the fourth pixel would take far
+        // more than its 64 and is held there; the rest fill up towards α·r/√c.
+        assert_eq!(shares[3], 64, "{shares:?}");
+        assert!(shares[0].abs_diff(shares[2]) <= 1, "equal r/√c, equal shares: {shares:?}");
+        let ratio = (64 + shares[1]) as f64 / (64 + shares[0]) as f64;
+        assert!((ratio - expected[1] / expected[0]).abs() < 0.02, "totals {ratio:.3} apart, expected {:.3}: {shares:?}", expected[1] / expected[0]);
+        // A pixel takes at most as many samples as it has, never goes past --spp, and waits
+        // when inactive.
+        let rich = relmse_optimal(&film, &check, &adaptive, 1 << 20, 1e9);
+        assert_eq!(rich, vec![64; 4]);
+        assert_eq!(relmse_optimal(&film, &check, &adaptive, 80, 1e9), vec![16; 4]);
+        let check = adaptive::Check { active: vec![true, false, true, true], ..check };
+        assert_eq!(relmse_optimal(&film, &check, &adaptive, 1 << 20, 1e9)[1], 0);
+    }
+
+    #[test]
+    fn jobs_hold_each_sampling_pixel_once_in_bounded_runs() {
+        let (w, h) = (40, 24);
+        let tiles: Vec<(u32, u32)> = (0..3 * 2).map(|t| ((t % 3) * TILE, (t / 3) * TILE)).collect();
+        // A few heavy pixels, many light ones and some that take nothing.
+        let counts: Vec<u32> = (0..w * h).map(|i| [0, 1, 5, 20_000][(i % 7 % 4) as usize]).collect();
+        let most = 30_000;
+        let jobs = jobs(&tiles, w, h, &counts, most);
+        let mut seen: Vec<u32> = jobs.iter().flatten().map(|&(x, y)| y * w + x).collect();
+        for job in &jobs {
+            let samples: u64 = job.iter().map(|&(x, y)| counts[(y * w + x) as usize] as u64).sum();
+            assert!(samples <= most || job.len() == 1, "a job of {samples} samples");
+        }
+        seen.sort_unstable();
+        let sampling: Vec<u32> = (0..w * h).filter(|&i| counts[i as usize] > 0).collect();
+        assert_eq!(seen, sampling);
     }
 
     #[test]

@@ -35,6 +35,8 @@ struct PathState {
     bsdf_pdf: Pdf,
     /// The vertex the current ray left, for the light density of what it hits.
     origin: Vec3A,
+    /// Rays traced for this path so far: its cost, which adaptive sampling weighs.
+    rays: u32,
 }
 
 pub struct Wavefront<'a> {
@@ -82,11 +84,11 @@ impl<'a> Wavefront<'a> {
     }
 
     /// Traces one path per `(slot, sample)` of `paths`: sample `sample` of pixel
-    /// `pixels[slot]`; returns their radiance in that order.
+    /// `pixels[slot]`; returns their radiance and the rays each traced, in that order.
     // Always inlined (as are the stages below), so each instruction-set copy of the tile
     // renderer in `integrator` compiles its own.
     #[inline(always)]
-    pub fn run(&mut self, pixels: &[(u32, u32)], paths: &[(u32, u32)]) -> impl Iterator<Item = Vec3A> + '_ {
+    pub fn run(&mut self, pixels: &[(u32, u32)], paths: &[(u32, u32)]) -> impl Iterator<Item = (Vec3A, u32)> + '_ {
         let (seed, sampler) = (self.settings.seed, self.settings.sampler);
         self.paths.clear();
         self.rays.clear();
@@ -96,7 +98,7 @@ impl<'a> Wavefront<'a> {
             let (x, y) = pixels[slot as usize];
             let stream = sampler.stream(self.pixel_keys[slot as usize], sample);
             self.rays.push(self.camera.ray(x, y, stream.get2(DIM_JITTER)));
-            self.paths.push(PathState { stream, throughput: Vec3A::ONE, radiance: Vec3A::ZERO, bsdf_pdf: Pdf::Discrete(1.0), origin: Vec3A::ZERO });
+            self.paths.push(PathState { stream, throughput: Vec3A::ONE, radiance: Vec3A::ZERO, bsdf_pdf: Pdf::Discrete(1.0), origin: Vec3A::ZERO, rays: 1 });
         }
         self.live.clear();
         self.live.extend(0..self.paths.len() as u32);
@@ -117,7 +119,7 @@ impl<'a> Wavefront<'a> {
         if !self.live.is_empty() {
             self.shade(max_depth + 1, false);
         }
-        self.paths.iter().map(|p| p.radiance)
+        self.paths.iter().map(|p| (p.radiance, p.rays))
     }
 
     #[inline(always)]
@@ -203,6 +205,7 @@ impl<'a> Wavefront<'a> {
                             });
                             shadow_paths.push(path);
                             shadow_values.push(value);
+                            state.rays += 1;
                         }
                     }
                 }
@@ -224,6 +227,7 @@ impl<'a> Wavefront<'a> {
             state.origin = it.p.p;
             next_rays.push(Ray { org: origins.towards(wi), tmin: 0.0, dir: wi, tmax: f32::INFINITY });
             next_live.push(path);
+            state.rays += 1;
         }
     }
 
