@@ -65,10 +65,14 @@ pub struct Options {
     /// Ray-tracing backend.
     #[arg(long, value_enum, default_value_t = BackendKind::DEFAULT)]
     pub backend: BackendKind,
-    /// Samples per pixel; with --time or --target-error the most any pixel takes [default: 16;
-    /// 4096 with --target-error; unbounded with --time alone].
+    /// Samples per pixel; with --time or --target-error the most any pixel takes [default: 16,
+    /// or the --quality preset's; 4096 with --target-error; unbounded with --time alone].
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     pub spp: Option<u32>,
+    /// A preset for the settings that no flag and no scene-file key sets: sampler, spp and
+    /// rr-depth (the README's "Presets" table gives each one's measured time and error).
+    #[arg(long, value_enum)]
+    pub quality: Option<crate::preset::Quality>,
     /// Render-time budget in seconds. It counts the rendering passes only: loading the scene
     /// and building the acceleration structure come first and are reported separately. Passes
     /// stop when the next would not fit, so every pixel ends with the same spp (or, with
@@ -92,13 +96,13 @@ pub struct Options {
     /// Scattering vertices per path, each with a light sample: 0 = emitted only, 1 = direct [default: 8].
     #[arg(long)]
     pub max_depth: Option<u32>,
-    /// First vertex at which Russian roulette may end a path [default: 3].
+    /// First vertex at which Russian roulette may end a path [default: 3, or the preset's].
     #[arg(long)]
     pub rr_depth: Option<u32>,
     /// How light sampling picks a light [default: power].
     #[arg(long, value_enum)]
     pub light_select: Option<LightSelect>,
-    /// Where the random numbers come from [default: independent].
+    /// Where the random numbers come from [default: independent, or the preset's].
     #[arg(long, value_enum)]
     pub sampler: Option<Sampler>,
     /// Image width in pixels [default: 512].
@@ -262,18 +266,19 @@ pub fn prepare(options: &Options, desc: &SceneDesc) -> Result<Job, Error> {
         error_floor: options.error_floor.or(render.error_floor).unwrap_or(adaptive::DEFAULT_ERROR_FLOOR),
         min_spp: options.min_spp.or(render.min_spp).unwrap_or(adaptive::DEFAULT_MIN_SPP),
     });
+    let preset = options.quality.or(render.quality).map(crate::preset::Quality::preset);
     let default_spp = match (&adaptive, time) {
         (Some(_), _) => 4096,
         (None, Some(_)) => u32::MAX,
-        (None, None) => 16,
+        (None, None) => preset.map_or(16, |p| p.spp),
     };
     let settings = RenderSettings {
         spp: options.spp.or(render.spp).unwrap_or(default_spp),
         max_depth: options.max_depth.or(render.max_depth).unwrap_or(8),
-        rr_depth: options.rr_depth.or(render.rr_depth).unwrap_or(3),
+        rr_depth: options.rr_depth.or(render.rr_depth).or(preset.map(|p| p.rr_depth)).unwrap_or(3),
         seed: options.seed.or(render.seed).unwrap_or(0),
         strategy: options.strategy,
-        sampler: options.sampler.or(render.sampler).unwrap_or_default(),
+        sampler: options.sampler.or(render.sampler).or(preset.map(|p| p.sampler)).unwrap_or_default(),
         threads: options.threads.map(|t| t as usize),
         time,
         adaptive,

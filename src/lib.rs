@@ -16,6 +16,7 @@ pub mod integrator;
 pub mod light;
 pub mod material;
 pub mod plot;
+pub mod preset;
 pub mod progress;
 pub mod sampler;
 pub mod sampling;

@@ -135,3 +135,29 @@ fn the_sampler_comes_from_the_flag_then_the_scene_file() {
     let out = dir.join("out.exr");
     assert_rejected(&[scene.to_str().unwrap(), "-o", out.to_str().unwrap()], &out, &["s.toml", "halton"]);
 }
+
+#[test]
+fn a_quality_preset_fills_in_only_what_flags_and_the_scene_file_leave_open() {
+    use clap::Parser;
+    use fastpt::preset::Quality;
+    let dir = temp_dir("cli-quality");
+    let scene = write_scene(&dir, TRIANGLE, None);
+    let settings = |toml: &str, flags: &[&str]| {
+        std::fs::write(dir.join("s.toml"), toml).unwrap();
+        let argv = [&["fastpt", scene.to_str().unwrap()], flags].concat();
+        let options = fastpt::cli::Cli::try_parse_from(argv).unwrap().render;
+        let s = fastpt::cli::prepare(&options, &fastpt::scene::load(&scene).unwrap()).unwrap().settings;
+        (s.spp, s.sampler, s.rr_depth)
+    };
+    for quality in [Quality::Preview, Quality::Balanced, Quality::Final] {
+        let name = clap::ValueEnum::to_possible_value(&quality).unwrap().get_name().to_string();
+        let p = quality.preset();
+        assert_eq!(settings("", &["--quality", &name]), (p.spp, p.sampler, p.rr_depth), "{name}");
+        assert_eq!(settings(&format!("[render]\nquality = \"{name}\"\n"), &[]), (p.spp, p.sampler, p.rr_depth), "{name} in the scene file");
+        assert_eq!(settings("[render]\nspp = 3\n", &["--quality", &name, "--rr-depth", "7"]), (3, p.sampler, 7), "{name} under explicit settings");
+    }
+    assert_ne!(Quality::Preview.preset().spp, Quality::Final.preset().spp);
+    let out = dir.join("out.exr");
+    std::fs::write(dir.join("s.toml"), "").unwrap();
+    assert_rejected(&[scene.to_str().unwrap(), "--quality", "ultra", "-o", out.to_str().unwrap()], &out, &["ultra"]);
+}

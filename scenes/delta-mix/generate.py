@@ -84,7 +84,6 @@ fov = 42
 [render]
 width = 256
 height = 256
-spp = 64
 max-depth = 8
 
 [[point-light]]

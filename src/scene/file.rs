@@ -48,6 +48,7 @@ pub struct RenderFile {
     pub target_error: Option<f32>,
     pub error_floor: Option<f32>,
     pub min_spp: Option<u32>,
+    pub quality: Option<crate::preset::Quality>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
