@@ -241,6 +241,17 @@ impl Bsdf {
         Bsdf::Dielectric { eta }
     }
 
+    /// The reflectance a denoiser divides by: the sum of the lobes' albedos (black for glass,
+    /// whose feature vertex lies behind it).
+    pub fn albedo(&self) -> Vec3A {
+        match *self {
+            Bsdf::Lambertian { albedo } => albedo,
+            Bsdf::Phong { kd, ks, .. } | Bsdf::DiffuseMirror { kd, ks, .. } => kd + ks,
+            Bsdf::Mirror { reflectance } => reflectance,
+            Bsdf::Dielectric { .. } => Vec3A::ZERO,
+        }
+    }
+
     pub fn lobes(&self) -> Lobes {
         match *self {
             Bsdf::Lambertian { .. } => DIFFUSE_REFLECTION,

@@ -90,7 +90,9 @@ pub struct Options {
     #[arg(long, value_parser = clap::value_parser!(u32).range(8..))]
     pub min_spp: Option<u32>,
     /// Extra EXR layers, comma-separated: `variance` (standard error per channel, layer
-    /// `stderr`) and `spp` (samples per pixel); `none` for RGB alone [default: variance,spp].
+    /// `stderr`), `spp` (samples per pixel), and the denoiser's features at each path's first
+    /// non-delta vertex, averaged like radiance: `albedo`, `normal` (world space) and `depth`
+    /// (camera-ray distance); `none` for RGB alone [default: variance,spp].
     #[arg(long, value_parser = parse_aovs)]
     pub aov: Option<AovList>,
     /// Scattering vertices per path, each with a light sample: 0 = emitted only, 1 = direct [default: 8].
@@ -197,7 +199,7 @@ fn parse_aovs(s: &str) -> Result<AovList, String> {
     }
     let mut aovs = Vec::new();
     for name in s.split(',') {
-        let aov = <Aov as clap::ValueEnum>::from_str(name.trim(), false).map_err(|_| format!("unknown AOV `{name}`: use variance, spp or none"))?;
+        let aov = <Aov as clap::ValueEnum>::from_str(name.trim(), false).map_err(|_| format!("unknown AOV `{name}`: use variance, spp, albedo, normal, depth or none"))?;
         if !aovs.contains(&aov) {
             aovs.push(aov);
         }
@@ -272,7 +274,7 @@ pub fn prepare(options: &Options, desc: &SceneDesc) -> Result<Job, Error> {
         (None, Some(_)) => u32::MAX,
         (None, None) => preset.map_or(16, |p| p.spp),
     };
-    let settings = RenderSettings {
+    let mut settings = RenderSettings {
         spp: options.spp.or(render.spp).unwrap_or(default_spp),
         max_depth: options.max_depth.or(render.max_depth).unwrap_or(8),
         rr_depth: options.rr_depth.or(render.rr_depth).or(preset.map(|p| p.rr_depth)).unwrap_or(3),
@@ -282,6 +284,7 @@ pub fn prepare(options: &Options, desc: &SceneDesc) -> Result<Job, Error> {
         threads: options.threads.map(|t| t as usize),
         time,
         adaptive,
+        features: false,
     };
     if settings.spp == 0 {
         return Err(Error::msg("spp must be at least 1"));
@@ -299,6 +302,7 @@ pub fn prepare(options: &Options, desc: &SceneDesc) -> Result<Job, Error> {
         return Err(Error::msg("time must be a positive number of seconds"));
     }
     let aovs = options.aov.clone().map_or_else(|| vec![Aov::Variance, Aov::Spp], |list| list.0);
+    settings.features = aovs.iter().any(|a| a.is_feature());
     let light_select = options.light_select.or(render.light_select).unwrap_or_default();
     let extra = ExtraLights {
         point_lights: [&file.point_light[..], &options.point_light[..]].concat(),

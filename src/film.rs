@@ -106,6 +106,41 @@ impl PixelSums {
     }
 }
 
+/// One pixel's sums of its paths' features (`--aov albedo,normal,depth`), over all samples.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FeatureSums {
+    pub albedo: DVec3,
+    pub normal: DVec3,
+    pub depth: f64,
+    /// Samples whose camera ray hit something: `depth` averages over these alone.
+    pub hits: u32,
+    pub count: u32,
+}
+
+impl FeatureSums {
+    #[inline]
+    pub fn add(&mut self, f: &crate::integrator::PathFeatures) {
+        self.count += 1;
+        self.albedo += f.albedo.as_dvec3();
+        self.normal += f.normal.as_dvec3();
+        if f.depth.is_finite() {
+            self.depth += f.depth as f64;
+            self.hits += 1;
+        }
+    }
+}
+
+/// The feature layers of an image, per pixel.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Features {
+    /// The mean albedo.
+    pub albedo: Vec<Vec3A>,
+    /// The mean normal, made unit length again (zero where no path found a surface).
+    pub normal: Vec<Vec3A>,
+    /// The mean camera-ray hit distance over the samples that hit (infinite where none did).
+    pub depth: Vec<f32>,
+}
+
 /// Which samples an image averages.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Estimator {
@@ -121,11 +156,18 @@ pub struct Accumulator {
     pub width: u32,
     pub height: u32,
     pub pixels: Vec<PixelSums>,
+    /// Per-pixel feature sums, for renders that record features (`RenderSettings::features`).
+    pub features: Option<Vec<FeatureSums>>,
 }
 
 impl Accumulator {
     pub fn new(width: u32, height: u32) -> Accumulator {
-        Accumulator { width, height, pixels: vec![PixelSums::default(); width as usize * height as usize] }
+        Accumulator { width, height, pixels: vec![PixelSums::default(); width as usize * height as usize], features: None }
+    }
+
+    /// An empty film that also sums features.
+    pub fn with_features(width: u32, height: u32) -> Accumulator {
+        Accumulator { features: Some(vec![FeatureSums::default(); width as usize * height as usize]), ..Accumulator::new(width, height) }
     }
 
     /// The image so far: per pixel the mean of `estimator`'s samples, its squared standard
@@ -148,6 +190,11 @@ impl Accumulator {
             mean: moments.iter().map(|m| m.mean().as_vec3().into()).collect(),
             variance_of_mean: moments.iter().zip(&variance).map(|(m, v)| (*v / m.count.max(1) as f64).as_vec3().into()).collect(),
             spp: self.pixels.iter().map(PixelSums::count).collect(),
+            features: self.features.as_ref().map(|sums| Features {
+                albedo: sums.iter().map(|f| (f.albedo / f.count.max(1) as f64).as_vec3().into()).collect(),
+                normal: sums.iter().map(|f| f.normal.as_vec3().normalize_or_zero().into()).collect(),
+                depth: sums.iter().map(|f| if f.hits == 0 { f32::INFINITY } else { (f.depth / f.hits as f64) as f32 }).collect(),
+            }),
         }
     }
 }
@@ -193,6 +240,7 @@ pub struct Film {
     pub variance_of_mean: Vec<Vec3A>,
     /// Samples taken per pixel (for adaptive renders, the decision buffer's included).
     pub spp: Vec<u32>,
+    pub features: Option<Features>,
 }
 
 /// Extra EXR layers beside the RGB radiance.
@@ -203,6 +251,19 @@ pub enum Aov {
     Variance,
     /// Samples taken per pixel: layer `spp` (channel `spp.Y`).
     Spp,
+    /// The reflectance at each path's first non-delta vertex: layer `albedo` (`albedo.R`, `.G`, `.B`).
+    Albedo,
+    /// Its world-space shading normal: layer `normal` (`normal.X`, `.Y`, `.Z`).
+    Normal,
+    /// The camera ray's hit distance: layer `depth` (channel `depth.Z`, infinite for a miss).
+    Depth,
+}
+
+impl Aov {
+    /// Whether the render must record path features for this layer.
+    pub fn is_feature(self) -> bool {
+        matches!(self, Aov::Albedo | Aov::Normal | Aov::Depth)
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -272,6 +333,16 @@ fn write_exr(film: &Film, path: &Path, aovs: &[Aov]) -> Result<(), String> {
             Aov::Variance => channels.extend(rgb("stderr.", &film.variance_of_mean, f32::sqrt)),
             // Exact in f32 up to 2^24 samples.
             Aov::Spp => channels.push(plane("spp.Y", film.spp.iter().map(|&n| n as f32).collect())),
+            Aov::Albedo | Aov::Normal | Aov::Depth => {
+                let features = film.features.as_ref().ok_or("the render recorded no features")?;
+                match aov {
+                    Aov::Albedo => channels.extend(rgb("albedo.", &features.albedo, |v| v)),
+                    Aov::Normal => channels.extend(
+                        ["X", "Y", "Z"].iter().enumerate().map(|(c, n)| plane(&format!("normal.{n}"), features.normal.iter().map(|v| v[c]).collect())),
+                    ),
+                    _ => channels.push(plane("depth.Z", features.depth.clone())),
+                }
+            }
         }
     }
     // Increasing, not the default unspecified order: the tiles are compressed in parallel and
@@ -326,7 +397,7 @@ mod tests {
     fn film() -> Film {
         let mean = vec![Vec3A::new(0.25, 1.5, 0.0), Vec3A::new(0.0, 0.5, 2.0), Vec3A::ONE, Vec3A::ZERO];
         let variance_of_mean = vec![Vec3A::new(0.01, 0.04, 0.0), Vec3A::ZERO, Vec3A::splat(0.25), Vec3A::ONE];
-        Film { width: 2, height: 2, variance_of_mean, mean, spp: vec![1, 2, 3, 4000] }
+        Film { width: 2, height: 2, variance_of_mean, mean, spp: vec![1, 2, 3, 4000], features: None }
     }
 
     #[test]
@@ -365,7 +436,7 @@ mod tests {
         let mean = (0..n)
             .map(|i| if (i % width as usize / 64 + i / width as usize / 64) % 2 == 0 { Vec3A::ONE } else { Vec3A::splat((i as f32 * 0.37).sin()) })
             .collect();
-        let film = Film { width, height, variance_of_mean: vec![Vec3A::ZERO; n], mean, spp: vec![16; n] };
+        let film = Film { width, height, variance_of_mean: vec![Vec3A::ZERO; n], mean, spp: vec![16; n], features: None };
         let dir = std::env::temp_dir().join(format!("fastpt-film-bytes-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("a.exr");

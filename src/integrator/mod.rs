@@ -7,7 +7,8 @@ use wavefront::Wavefront;
 use crate::accel::Backend;
 use crate::adaptive::{self, Adaptive};
 use crate::camera::Camera;
-use crate::film::{Accumulator, Estimator, Film, PixelSums};
+use crate::film::{Accumulator, Estimator, FeatureSums, Film, PixelSums};
+pub use wavefront::PathFeatures;
 use crate::sampler::Sampler;
 use crate::scene::Scene;
 use rayon::prelude::*;
@@ -46,6 +47,8 @@ pub struct RenderSettings {
     pub time: Option<f64>,
     /// Stop each pixel once it meets a target error.
     pub adaptive: Option<Adaptive>,
+    /// Record each path's `wavefront::PathFeatures` (albedo, normal, depth) for the film.
+    pub features: bool,
 }
 
 impl Default for RenderSettings {
@@ -60,6 +63,7 @@ impl Default for RenderSettings {
             threads: None,
             time: None,
             adaptive: None,
+            features: false,
         }
     }
 }
@@ -133,7 +137,7 @@ pub fn render(
     settings: &RenderSettings,
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<(Film, RenderStats), crate::error::Error> {
-    let film = Accumulator::new(camera.width, camera.height);
+    let film = if settings.features { Accumulator::with_features(camera.width, camera.height) } else { Accumulator::new(camera.width, camera.height) };
     let (film, stats) = render_observed(scene, camera, backend, settings, film, progress, &mut |_, _| ControlFlow::Continue(()))?;
     Ok((film.film(settings.estimator()), stats))
 }
@@ -173,27 +177,32 @@ pub fn render_observed(
         let pass_samples: u64 = counts.iter().map(|&c| c as u64).sum();
         let jobs = jobs(&tiles, w, h, &counts, pass_samples / (JOBS_PER_THREAD * pool.current_num_threads() as u64));
         let (film_ref, counts_ref) = (&film, &counts);
-        let results: Vec<Vec<(u32, PixelSums)>> = pool.install(|| {
+        let results: Vec<Vec<(u32, PixelSums, Option<FeatureSums>)>> = pool.install(|| {
             jobs.par_iter()
                 // One job at a time, so an idle thread can always steal the next one.
                 .with_max_len(1)
                 .map(|pixels| {
                     let index = |&(x, y): &(u32, u32)| (y * w + x) as usize;
                     let mut sums: Vec<PixelSums> = pixels.iter().map(|p| film_ref.pixels[index(p)]).collect();
+                    let mut features: Vec<FeatureSums> = film_ref.features.as_ref().map_or_else(Vec::new, |f| pixels.iter().map(|p| f[index(p)]).collect());
                     let job_counts: Vec<u32> = pixels.iter().map(|p| counts_ref[index(p)]).collect();
                     // Each worker keeps its wavefront's buffers from job to job: allocating
                     // them afresh per tile cost about 100 page faults and a regrowth of every buffer.
                     let mut wave = waves[rayon::current_thread_index().unwrap_or(0)].lock().unwrap_or_else(|e| e.into_inner());
-                    let tile = render_tile_for_cpu(&mut wave, pixels, &mut sums, &job_counts);
+                    let tile = render_tile_for_cpu(&mut wave, pixels, &mut sums, &mut features, &job_counts);
                     rays.fetch_add(tile.rays, Ordering::Relaxed);
                     non_finite.fetch_add(tile.non_finite, Ordering::Relaxed);
                     progress(Progress::Samples(job_counts.iter().map(|&c| c as u64).sum()));
-                    pixels.iter().zip(sums).map(|(&(x, y), s)| (y * w + x, s)).collect()
+                    let mut features = features.into_iter();
+                    pixels.iter().zip(sums).map(|(&(x, y), s)| (y * w + x, s, features.next())).collect()
                 })
                 .collect()
         });
-        for (index, sums) in results.into_iter().flatten() {
+        for (index, sums, features) in results.into_iter().flatten() {
             film.pixels[index as usize] = sums;
+            if let (Some(all), Some(f)) = (film.features.as_mut(), features) {
+                all[index as usize] = f;
+            }
         }
         sample_seconds = Some(pass_start.elapsed().as_secs_f64() / pass_samples.max(1) as f64);
         stats.samples += pass_samples;
@@ -387,20 +396,20 @@ struct TileResult {
 /// baseline), chosen at run time so one binary runs everywhere. The copies compute the same
 /// bits: Rust never contracts a multiply and an add into an FMA, and every other operation is
 /// correctly rounded whatever its encoding.
-fn render_tile_for_cpu(wave: &mut Wavefront, pixels: &[(u32, u32)], sums: &mut [PixelSums], counts: &[u32]) -> TileResult {
+fn render_tile_for_cpu(wave: &mut Wavefront, pixels: &[(u32, u32)], sums: &mut [PixelSums], features: &mut [FeatureSums], counts: &[u32]) -> TileResult {
     #[cfg(target_arch = "x86_64")]
     if let Some(copy) = isa::COPIES.iter().find(|copy| (copy.supported)()) {
         // SAFETY: the CPU has every feature this copy was compiled for.
-        return unsafe { (copy.render)(wave, pixels, sums, counts) };
+        return unsafe { (copy.render)(wave, pixels, sums, features, counts) };
     }
-    render_tile(wave, pixels, sums, counts)
+    render_tile(wave, pixels, sums, features, counts)
 }
 
 #[cfg(target_arch = "x86_64")]
 mod isa {
     use super::*;
 
-    pub type TileRenderer = unsafe fn(&mut Wavefront, &[(u32, u32)], &mut [PixelSums], &[u32]) -> TileResult;
+    pub type TileRenderer = unsafe fn(&mut Wavefront, &[(u32, u32)], &mut [PixelSums], &mut [FeatureSums], &[u32]) -> TileResult;
 
     /// One compiled copy of `render_tile`. `render` may be called only where `supported()`.
     pub struct Copy {
@@ -420,8 +429,14 @@ mod isa {
                 }
 
                 $(#[target_feature(enable = $feature)])+
-                pub unsafe fn render(wave: &mut Wavefront, pixels: &[(u32, u32)], sums: &mut [PixelSums], counts: &[u32]) -> TileResult {
-                    render_tile(wave, pixels, sums, counts)
+                pub unsafe fn render(
+                    wave: &mut Wavefront,
+                    pixels: &[(u32, u32)],
+                    sums: &mut [PixelSums],
+                    features: &mut [FeatureSums],
+                    counts: &[u32],
+                ) -> TileResult {
+                    render_tile(wave, pixels, sums, features, counts)
                 }
             }
         };
@@ -437,9 +452,10 @@ mod isa {
     ];
 }
 
-/// Adds the next `counts[i]` samples of pixel `pixels[i]` to `sums[i]`.
+/// Adds the next `counts[i]` samples of pixel `pixels[i]` to `sums[i]`, and their features to
+/// `features[i]` unless `features` is empty.
 #[inline(always)]
-fn render_tile(wave: &mut Wavefront, pixels: &[(u32, u32)], sums: &mut [PixelSums], counts: &[u32]) -> TileResult {
+fn render_tile(wave: &mut Wavefront, pixels: &[(u32, u32)], sums: &mut [PixelSums], features: &mut [FeatureSums], counts: &[u32]) -> TileResult {
     // Sample-major (the first new sample of every pixel, then the second, …), so packets of
     // camera rays stay coherent and each pixel's samples come, and are added, in index order.
     let most = counts.iter().copied().max().unwrap_or(0);
@@ -449,8 +465,11 @@ fn render_tile(wave: &mut Wavefront, pixels: &[(u32, u32)], sums: &mut [PixelSum
         .collect();
     let mut non_finite = 0;
     for wave_paths in paths.chunks(WAVEFRONT_PATHS as usize) {
-        for (&(slot, _), (l, rays)) in wave_paths.iter().zip(wave.run(pixels, wave_paths)) {
+        for (&(slot, _), (l, rays, f)) in wave_paths.iter().zip(wave.run(pixels, wave_paths)) {
             non_finite += !sums[slot as usize].add(l, rays) as u64;
+            if let Some(sums) = features.get_mut(slot as usize) {
+                sums.add(&f);
+            }
         }
     }
     TileResult { rays: std::mem::take(&mut wave.rays_traced), non_finite }
@@ -551,8 +570,8 @@ mod tests {
                     let mut sums = vec![PixelSums::default(); pixels.len()];
                     match copy {
                         // SAFETY: only supported copies are passed.
-                        Some(copy) => unsafe { (copy.render)(wave, &pixels, &mut sums, &[16; 256]) },
-                        None => render_tile(wave, &pixels, &mut sums, &[16; 256]),
+                        Some(copy) => unsafe { (copy.render)(wave, &pixels, &mut sums, &mut [], &[16; 256]) },
+                        None => render_tile(wave, &pixels, &mut sums, &mut [], &[16; 256]),
                     };
                     bits(&sums)
                 };

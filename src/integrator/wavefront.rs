@@ -27,6 +27,22 @@ const SHADOW_END: f32 = 1.0 - 1e-4;
 
 const MAX_ROULETTE_SURVIVAL: f32 = 0.95;
 
+/// The first non-delta vertex a camera path reaches, following mirror and glass chains as
+/// Cycles does (so a reflection gets the mirrored object's albedo): what a denoiser is guided
+/// by. Zero where the path leaves the scene or ends first; `depth` is the camera ray's hit
+/// distance (infinite for a miss).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PathFeatures {
+    pub albedo: Vec3A,
+    /// The world-space shading normal, turned to face the ray that found it.
+    pub normal: Vec3A,
+    pub depth: f32,
+}
+
+impl PathFeatures {
+    const NONE: PathFeatures = PathFeatures { albedo: Vec3A::ZERO, normal: Vec3A::ZERO, depth: f32::INFINITY };
+}
+
 struct PathState {
     stream: SampleStream,
     throughput: Vec3A,
@@ -37,6 +53,9 @@ struct PathState {
     origin: Vec3A,
     /// Rays traced for this path so far: its cost, which adaptive sampling weighs.
     rays: u32,
+    features: PathFeatures,
+    /// Whether `features` still waits for its vertex (only when the render asks for them).
+    features_pending: bool,
 }
 
 pub struct Wavefront<'a> {
@@ -84,12 +103,13 @@ impl<'a> Wavefront<'a> {
     }
 
     /// Traces one path per `(slot, sample)` of `paths`: sample `sample` of pixel
-    /// `pixels[slot]`; returns their radiance and the rays each traced, in that order.
+    /// `pixels[slot]`; returns their radiance, the rays each traced and (with
+    /// `settings.features`) their features, in that order.
     // Always inlined (as are the stages below), so each instruction-set copy of the tile
     // renderer in `integrator` compiles its own.
     #[inline(always)]
-    pub fn run(&mut self, pixels: &[(u32, u32)], paths: &[(u32, u32)]) -> impl Iterator<Item = (Vec3A, u32)> + '_ {
-        let (seed, sampler) = (self.settings.seed, self.settings.sampler);
+    pub fn run(&mut self, pixels: &[(u32, u32)], paths: &[(u32, u32)]) -> impl Iterator<Item = (Vec3A, u32, PathFeatures)> + '_ {
+        let (seed, sampler, features) = (self.settings.seed, self.settings.sampler, self.settings.features);
         self.paths.clear();
         self.rays.clear();
         self.pixel_keys.clear();
@@ -98,7 +118,7 @@ impl<'a> Wavefront<'a> {
             let (x, y) = pixels[slot as usize];
             let stream = sampler.stream(self.pixel_keys[slot as usize], sample);
             self.rays.push(self.camera.ray(x, y, stream.get2(DIM_JITTER)));
-            self.paths.push(PathState { stream, throughput: Vec3A::ONE, radiance: Vec3A::ZERO, bsdf_pdf: Pdf::Discrete(1.0), origin: Vec3A::ZERO, rays: 1 });
+            self.paths.push(PathState { stream, throughput: Vec3A::ONE, radiance: Vec3A::ZERO, bsdf_pdf: Pdf::Discrete(1.0), origin: Vec3A::ZERO, rays: 1, features: PathFeatures::NONE, features_pending: features });
         }
         self.live.clear();
         self.live.extend(0..self.paths.len() as u32);
@@ -119,7 +139,7 @@ impl<'a> Wavefront<'a> {
         if !self.live.is_empty() {
             self.shade(max_depth + 1, false);
         }
-        self.paths.iter().map(|p| (p.radiance, p.rays))
+        self.paths.iter().map(|p| (p.radiance, p.rays, p.features))
     }
 
     #[inline(always)]
@@ -166,6 +186,19 @@ impl<'a> Wavefront<'a> {
             }
             if depth > settings.max_depth {
                 continue;
+            }
+            if state.features_pending {
+                // Before roulette, which may end the path here. Only feature renders pay this.
+                let it = scene.interaction(hit, -ray.dir);
+                let bsdf = scene.materials[it.material as usize].bsdf(it.uv);
+                if depth == 1 {
+                    state.features.depth = hit.t;
+                }
+                if bsdf.lobes().has_smooth() {
+                    state.features.albedo = bsdf.albedo();
+                    state.features.normal = if it.ns.dot(ray.dir) > 0.0 { -it.ns } else { it.ns };
+                    state.features_pending = false;
+                }
             }
             let stream = state.stream;
             if let Some(dim) = roulette {
