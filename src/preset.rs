@@ -1,6 +1,8 @@
 //! `--quality preview|balanced|final`: named points on the speed/accuracy trade. Each preset
 //! fills in the settings that neither a flag nor the scene file sets; the values are the most
-//! efficient ones `fastpt converge` measured at each error level (README, "Presets").
+//! efficient ones `fastpt converge` measured at each error level on the three test scenes
+//! (README, "Presets"), among unbiased settings only: `--max-depth 3` was more efficient at 16
+//! spp but is biased, so presets leave the depth alone.
 
 use crate::sampler::Sampler;
 use serde::Deserialize;
@@ -8,11 +10,11 @@ use serde::Deserialize;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Quality {
-    /// A quick look: relMSE around 1e-2 on the test scenes.
+    /// A quick look: 16 spp, relMSE about 2e-2 on the Cornell box.
     Preview,
-    /// Around 1e-3.
+    /// 256 spp, about 7e-4.
     Balanced,
-    /// Around 2e-4.
+    /// 1024 spp, about 2e-4.
     Final,
 }
 
@@ -27,7 +29,8 @@ pub struct Preset {
 impl Quality {
     pub fn preset(self) -> Preset {
         match self {
-            Quality::Preview => Preset { spp: 16, sampler: Sampler::Sobol, rr_depth: 3 },
+            // At 16 spp, roulette from the first bounce saves more time than the variance it adds.
+            Quality::Preview => Preset { spp: 16, sampler: Sampler::Sobol, rr_depth: 1 },
             Quality::Balanced => Preset { spp: 256, sampler: Sampler::Sobol, rr_depth: 3 },
             Quality::Final => Preset { spp: 1024, sampler: Sampler::Sobol, rr_depth: 3 },
         }
