@@ -2,7 +2,8 @@
 //! `-l embree4` (its bindings come from headers it bundles), so the search path and the
 //! run-time path are ours to give. Order: EMBREE_DIR, pkg-config `embree4`, the system
 //! install (Debian 13 ships headers and the library but no .pc file), then the copy that
-//! `scripts/setup-embree` provisions in `<repo>/.embree`.
+//! `scripts/setup-embree` provisions in `<repo>/.embree`. With the `oidn` feature it also gives
+//! the binaries a run-time path to OpenImageDenoise.
 
 use std::env;
 use std::path::{Path, PathBuf};
@@ -19,6 +20,7 @@ fn main() {
     println!("cargo:rerun-if-changed=build.rs");
     println!("cargo:rerun-if-env-changed=EMBREE_DIR");
     println!("cargo:rerun-if-env-changed=PKG_CONFIG_PATH");
+    oidn_rpath();
     if env::var_os("CARGO_FEATURE_EMBREE").is_none() {
         return;
     }
@@ -36,6 +38,26 @@ fn main() {
         println!("cargo:rustc-link-arg=-Wl,-rpath,{}", found.lib_dir.display());
     }
     println!("cargo:rustc-env=FASTPT_EMBREE_ORIGIN={} ({})", found.origin, found.lib_dir.display());
+}
+
+/// The `oidn` crate links OpenImageDenoise from OIDN_DIR (.cargo/config.toml sets it to the
+/// copy scripts/setup-oidn provisions) but gives the binaries no run-time path to it.
+fn oidn_rpath() {
+    println!("cargo:rerun-if-env-changed=OIDN_DIR");
+    if env::var_os("CARGO_FEATURE_OIDN").is_none() {
+        return;
+    }
+    let Some(dir) = env::var_os("OIDN_DIR") else { return };
+    let lib_dir = PathBuf::from(dir).join("lib");
+    if !lib_dir.join("libOpenImageDenoise.so").exists() {
+        println!(
+            "cargo::error=feature `oidn` needs OpenImageDenoise 2.5 in {} (OIDN_DIR). Run `scripts/setup-oidn`, or \
+             build without it: `cargo build --no-default-features --features embree`.",
+            lib_dir.display()
+        );
+        return;
+    }
+    println!("cargo:rustc-link-arg=-Wl,-rpath,{}", lib_dir.display());
 }
 
 fn find() -> Result<Found, String> {

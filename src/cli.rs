@@ -73,6 +73,14 @@ pub struct Options {
     /// rr-depth (the README's "Presets" table gives each one's measured time and error).
     #[arg(long, value_enum)]
     pub quality: Option<crate::preset::Quality>,
+    /// Denoise the image with Intel Open Image Denoise (OIDN), guided by albedo and normal:
+    /// the main RGB layer (and a PNG) is then the denoised image, the EXR layer `noisy` the
+    /// render before it. With --time, the denoiser's estimated time comes out of the budget.
+    #[arg(long)]
+    pub denoise: bool,
+    /// OIDN's quality; `high` also denoises albedo and normal first (cleanAux) [default: high].
+    #[arg(long, value_enum)]
+    pub denoise_quality: Option<crate::denoise::DenoiseQuality>,
     /// Render-time budget in seconds. It counts the rendering passes only: loading the scene
     /// and building the acceleration structure come first and are reported separately. Passes
     /// stop when the next would not fit, so every pixel ends with the same spp (or, with
@@ -256,6 +264,8 @@ pub struct Job {
     pub camera: Camera,
     pub settings: RenderSettings,
     pub aovs: Vec<Aov>,
+    /// `--denoise`, with its quality.
+    pub denoise: Option<crate::denoise::DenoiseQuality>,
 }
 
 /// Resolves the settings and compiles the scene; warnings go to stderr.
@@ -302,7 +312,17 @@ pub fn prepare(options: &Options, desc: &SceneDesc) -> Result<Job, Error> {
         return Err(Error::msg("time must be a positive number of seconds"));
     }
     let aovs = options.aov.clone().map_or_else(|| vec![Aov::Variance, Aov::Spp], |list| list.0);
-    settings.features = aovs.iter().any(|a| a.is_feature());
+    let denoise = (options.denoise || render.denoise.unwrap_or(false))
+        .then(|| options.denoise_quality.or(render.denoise_quality).unwrap_or_default());
+    settings.features = aovs.iter().any(|a| a.is_feature()) || denoise.is_some();
+    if let (Some(quality), Some(time)) = (denoise, settings.time.as_mut()) {
+        let megapixels = options.width.or(render.width).unwrap_or(512) as f64 * options.height.or(render.height).unwrap_or(512) as f64 / 1e6;
+        let left = *time - crate::denoise::estimated_seconds(quality, megapixels);
+        if left <= 0.0 {
+            return Err(Error::msg(format!("time ({time} s) does not cover denoising ({:.2} s estimated)", *time - left)));
+        }
+        *time = left;
+    }
     let light_select = options.light_select.or(render.light_select).unwrap_or_default();
     let extra = ExtraLights {
         point_lights: [&file.point_light[..], &options.point_light[..]].concat(),
@@ -333,7 +353,7 @@ pub fn prepare(options: &Options, desc: &SceneDesc) -> Result<Job, Error> {
     };
     let camera = Camera::new(&desc_camera, width, height)
         .ok_or_else(|| Error::msg("degenerate camera: the eye is on the look-at point or up is parallel to the view"))?;
-    Ok(Job { scene, camera, settings, aovs })
+    Ok(Job { scene, camera, settings, aovs, denoise })
 }
 
 /// The end-of-render line: size, samples, passes and rates.
@@ -427,11 +447,20 @@ fn run(options: &Options) -> Result<(), Error> {
     let (job, backend, setup) = load_job(options)?;
     let pixels = job.camera.width as u64 * job.camera.height as u64;
     let bar = progress::Bar::new(&job.settings, pixels, !options.quiet && std::io::stderr().is_terminal());
-    let (film, stats) = integrator::render(&job.scene, &job.camera, backend.as_ref(), &job.settings, &|event| bar.update(event))?;
+    let (mut film, stats) = integrator::render(&job.scene, &job.camera, backend.as_ref(), &job.settings, &|event| bar.update(event))?;
     bar.finish();
+    let denoise = match job.denoise {
+        Some(quality) => {
+            let start = Instant::now();
+            let denoised = crate::denoise::denoise(&film, quality)?;
+            film.noisy = Some(std::mem::replace(&mut film.mean, denoised));
+            format!(", denoise {:.3} s", start.elapsed().as_secs_f64())
+        }
+        None => String::new(),
+    };
     film::write(&film, &output, options.exposure, &job.aovs)?;
     println!(
-        "{} (load {:.3} s, build {:.3} s, render {:.3} s, {})",
+        "{} (load {:.3} s, build {:.3} s, render {:.3} s{denoise}, {})",
         summary(&film, &stats),
         setup.load,
         setup.build,

@@ -195,6 +195,7 @@ impl Accumulator {
                 normal: sums.iter().map(|f| f.normal.as_vec3().normalize_or_zero().into()).collect(),
                 depth: sums.iter().map(|f| if f.hits == 0 { f32::INFINITY } else { (f.depth / f.hits as f64) as f32 }).collect(),
             }),
+            noisy: None,
         }
     }
 }
@@ -241,6 +242,8 @@ pub struct Film {
     /// Samples taken per pixel (for adaptive renders, the decision buffer's included).
     pub spp: Vec<u32>,
     pub features: Option<Features>,
+    /// With `--denoise`, the render before denoising (and `mean` the denoised image).
+    pub noisy: Option<Vec<Vec3A>>,
 }
 
 /// Extra EXR layers beside the RGB radiance.
@@ -328,6 +331,9 @@ fn write_exr(film: &Film, path: &Path, aovs: &[Aov]) -> Result<(), String> {
         ["R", "G", "B"].iter().enumerate().map(|(c, channel)| plane(&format!("{prefix}{channel}"), pixels.iter().map(|p| f(p[c])).collect())).collect()
     };
     let mut channels: SmallVec<[AnyChannel<FlatSamples>; 4]> = rgb("", &film.mean, |v| v).into();
+    if let Some(noisy) = &film.noisy {
+        channels.extend(rgb("noisy.", noisy, |v| v));
+    }
     for aov in aovs {
         match aov {
             Aov::Variance => channels.extend(rgb("stderr.", &film.variance_of_mean, f32::sqrt)),
@@ -397,7 +403,7 @@ mod tests {
     fn film() -> Film {
         let mean = vec![Vec3A::new(0.25, 1.5, 0.0), Vec3A::new(0.0, 0.5, 2.0), Vec3A::ONE, Vec3A::ZERO];
         let variance_of_mean = vec![Vec3A::new(0.01, 0.04, 0.0), Vec3A::ZERO, Vec3A::splat(0.25), Vec3A::ONE];
-        Film { width: 2, height: 2, variance_of_mean, mean, spp: vec![1, 2, 3, 4000], features: None }
+        Film { width: 2, height: 2, variance_of_mean, mean, spp: vec![1, 2, 3, 4000], features: None, noisy: None }
     }
 
     #[test]
@@ -436,7 +442,7 @@ mod tests {
         let mean = (0..n)
             .map(|i| if (i % width as usize / 64 + i / width as usize / 64) % 2 == 0 { Vec3A::ONE } else { Vec3A::splat((i as f32 * 0.37).sin()) })
             .collect();
-        let film = Film { width, height, variance_of_mean: vec![Vec3A::ZERO; n], mean, spp: vec![16; n], features: None };
+        let film = Film { width, height, variance_of_mean: vec![Vec3A::ZERO; n], mean, spp: vec![16; n], features: None, noisy: None };
         let dir = std::env::temp_dir().join(format!("fastpt-film-bytes-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("a.exr");

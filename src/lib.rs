@@ -9,6 +9,7 @@ pub mod camera;
 pub mod cli;
 pub mod compare;
 pub mod converge;
+pub mod denoise;
 pub mod error;
 pub mod film;
 pub mod geometry;

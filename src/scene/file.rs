@@ -49,6 +49,8 @@ pub struct RenderFile {
     pub error_floor: Option<f32>,
     pub min_spp: Option<u32>,
     pub quality: Option<crate::preset::Quality>,
+    pub denoise: Option<bool>,
+    pub denoise_quality: Option<crate::denoise::DenoiseQuality>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
