@@ -27,7 +27,8 @@ const FLAGS_HELP: &str = "\
 Every other flag is a render flag (see `fastpt --help`) and applies to every variant.
 The CSV has one row per variant and budget:
   variant,budget,seconds,spp,rmse,relmse,relmse_trimmed
-seconds is the cumulative render time (not loading or building), spp the mean per pixel.
+seconds is the cumulative render time (not loading or building), spp the mean per pixel;
+for a --denoise variant, the image is the denoised one and seconds include its denoising.
 Exit status: 0, or 2 on any error.";
 
 /// The convergence flags.
@@ -244,7 +245,8 @@ fn mean_spp(film: &Film) -> f64 {
 fn measure(variant: &Variant, budgets: &Budgets, reference: &[Vec3A]) -> Result<Vec<Row>, Error> {
     let job = &variant.job;
     let backend = build_backend(&variant.options, job)?;
-    let mut film = Accumulator::new(job.camera.width, job.camera.height);
+    let (w, h) = (job.camera.width, job.camera.height);
+    let mut film = if job.settings.features { Accumulator::with_features(w, h) } else { Accumulator::new(w, h) };
     let mut seconds = 0.0;
     let list: Vec<f64> = match budgets {
         Budgets::Spp(list) => list.iter().map(|&n| n as f64).collect(),
@@ -263,11 +265,20 @@ fn measure(variant: &Variant, budgets: &Budgets, reference: &[Vec3A]) -> Result<
             seconds += stats.seconds;
         }
         let image = film.film(settings.estimator());
-        let metrics = compare::compare_rgb(&image.mean, reference).overall;
+        // A denoised variant's point is the denoised image, at its render time plus this
+        // image's denoising time: where its curve meets the plain one, denoising stops paying.
+        let (mean, denoise_seconds) = match job.denoise {
+            Some(quality) => {
+                let start = std::time::Instant::now();
+                (crate::denoise::denoise(&image, quality)?, start.elapsed().as_secs_f64())
+            }
+            None => (image.mean.clone(), 0.0),
+        };
+        let metrics = compare::compare_rgb(&mean, reference).overall;
         let row = Row {
             variant: variant.name.clone(),
             budget,
-            seconds,
+            seconds: seconds + denoise_seconds,
             spp: mean_spp(&image),
             rmse: metrics.rmse,
             rel_mse: metrics.rel_mse,
