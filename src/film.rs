@@ -473,7 +473,7 @@ mod tests {
         assert_eq!(p.decision.sum, DVec3::splat(12.0));
         assert_eq!(p.estimate.count, 8);
         assert_eq!(p.estimate.sum, DVec3::splat(1.0 + 2.0 + 3.0 + 5.0 + 6.0 + 7.0 + 9.0));
-        let acc = Accumulator { width: 1, height: 1, pixels: vec![p] };
+        let acc = Accumulator { width: 1, height: 1, pixels: vec![p], features: None };
         let all = acc.film(Estimator::AllSamples);
         assert_eq!(all.mean[0], Vec3A::splat(45.0 / 11.0));
         assert_eq!(all.spp, [11]);
@@ -508,7 +508,7 @@ mod tests {
         assert!((pooled[0].x - (0.0 + 2.0 + 6.0 + 8.0) / 4.0).abs() < 1e-9);
         assert!((pooled[1].x - 30.0 / 6.0).abs() < 1e-9);
         assert!((pooled[5].x - (2.0 + 4.0 + 8.0 + 10.0) / 4.0).abs() < 1e-9);
-        let acc = Accumulator { width: 3, height: 2, pixels: moments.iter().map(|&m| PixelSums { decision: Moments::default(), estimate: m, rays: 0 }).collect() };
+        let acc = Accumulator { width: 3, height: 2, pixels: moments.iter().map(|&m| PixelSums { decision: Moments::default(), estimate: m, rays: 0 }).collect(), features: None };
         let film = acc.film(Estimator::EstimateBuffer);
         assert!((film.variance_of_mean[0].x as f64 - pooled[0].x / 2.0).abs() < 1e-6, "pooled variance over the pixel's own count");
     }
