@@ -314,6 +314,9 @@ pub fn prepare(options: &Options, desc: &SceneDesc) -> Result<Job, Error> {
     let aovs = options.aov.clone().map_or_else(|| vec![Aov::Variance, Aov::Spp], |list| list.0);
     let denoise = (options.denoise || render.denoise.unwrap_or(false))
         .then(|| options.denoise_quality.or(render.denoise_quality).unwrap_or_default());
+    if denoise.is_some() {
+        crate::denoise::available()?;
+    }
     settings.features = aovs.iter().any(|a| a.is_feature()) || denoise.is_some();
     if let (Some(quality), Some(time)) = (denoise, settings.time.as_mut()) {
         let megapixels = options.width.or(render.width).unwrap_or(512) as f64 * options.height.or(render.height).unwrap_or(512) as f64 / 1e6;

@@ -83,11 +83,18 @@ fn prefilter(device: &oidn::Device, w: usize, h: usize, name: &std::ffi::CStr, i
     device.get_error()
 }
 
+/// Whether this build can denoise; checked before rendering, so a render is not wasted.
+pub fn available() -> Result<(), Error> {
+    if cfg!(feature = "oidn") {
+        Ok(())
+    } else {
+        Err(Error::msg("--denoise needs the `oidn` feature: run `scripts/setup-oidn` and build with the default features"))
+    }
+}
+
 #[cfg(not(feature = "oidn"))]
 pub fn denoise(_: &Film, _: DenoiseQuality) -> Result<Vec<Vec3A>, Error> {
-    Err(Error::msg(
-        "--denoise needs the `oidn` feature: run `scripts/setup-oidn` and build with the default features",
-    ))
+    available().map(|()| unreachable!("available() refuses builds without oidn"))
 }
 
 // Measured with `fastpt --denoise` at 512² on the common scene (2 threads, AVX-512, under
