@@ -3,44 +3,7 @@
 
 mod common;
 
-use common::{scene_path, temp_dir};
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn fastpt(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_fastpt")).args(args).output().expect("the binary runs")
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
-/// Exit code 2, one stderr line containing each of `needles`, and no `output` file.
-fn assert_rejected(args: &[&str], output: &Path, needles: &[&str]) {
-    let out = fastpt(args);
-    let err = stderr(&out);
-    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-    assert_eq!(err.lines().count(), 1, "{args:?}: one line, got {err:?}");
-    assert!(err.starts_with("fastpt: error: "), "{err}");
-    for needle in needles {
-        assert!(err.contains(needle), "{args:?}: {err:?} should mention {needle:?}");
-    }
-    assert!(!output.exists(), "{args:?} left {}", output.display());
-    let dir = output.parent().unwrap();
-    let leftovers: Vec<_> = std::fs::read_dir(dir).unwrap().flatten().filter(|e| e.file_name().to_string_lossy().ends_with(".tmp")).collect();
-    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
-}
-
-/// A one-triangle scene in `dir` with the given OBJ and MTL texts.
-fn write_scene(dir: &Path, obj: &str, mtl: Option<&str>) -> PathBuf {
-    std::fs::write(dir.join("s.obj"), obj).unwrap();
-    if let Some(mtl) = mtl {
-        std::fs::write(dir.join("s.mtl"), mtl).unwrap();
-    }
-    dir.join("s.obj")
-}
-
-const TRIANGLE: &str = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
+use common::{assert_rejected, fastpt, scene_path, stderr, temp_dir, write_scene, TRIANGLE};
 
 #[test]
 fn bad_scenes_are_reported_with_their_file() {

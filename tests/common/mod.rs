@@ -9,6 +9,7 @@ use fastpt::integrator::{render, RenderStats};
 use glam::Vec3A;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
 
 pub fn scene_path(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(rel)
@@ -41,6 +42,44 @@ pub fn image_mean(film: &Film) -> [(f64, f64); 3] {
     }
     out
 }
+
+/// Runs the binary; without a backtrace, so a panic shows as its one "panicked" line.
+pub fn fastpt(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_fastpt")).args(args).env("RUST_BACKTRACE", "0").output().expect("the binary runs")
+}
+
+pub fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// Exit code 2, one stderr line containing each of `needles` and no panic, and neither the
+/// `output` file nor a temporary file beside it.
+pub fn assert_rejected(args: &[&str], output: &Path, needles: &[&str]) {
+    let out = fastpt(args);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+    assert_eq!(err.lines().count(), 1, "{args:?}: one line, got {err:?}");
+    assert!(err.starts_with("fastpt: error: "), "{err}");
+    assert!(!err.contains("panicked"), "{args:?}: {err}");
+    for needle in needles {
+        assert!(err.contains(needle), "{args:?}: {err:?} should mention {needle:?}");
+    }
+    assert!(!output.exists(), "{args:?} left {}", output.display());
+    let dir = output.parent().unwrap();
+    let leftovers: Vec<_> = std::fs::read_dir(dir).unwrap().flatten().filter(|e| e.file_name().to_string_lossy().ends_with(".tmp")).collect();
+    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+}
+
+/// A scene `s.obj` in `dir` with the given OBJ and MTL (`s.mtl`) texts.
+pub fn write_scene(dir: &Path, obj: &str, mtl: Option<&str>) -> PathBuf {
+    std::fs::write(dir.join("s.obj"), obj).unwrap();
+    if let Some(mtl) = mtl {
+        std::fs::write(dir.join("s.mtl"), mtl).unwrap();
+    }
+    dir.join("s.obj")
+}
+
+pub const TRIANGLE: &str = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
 
 /// A scratch directory unique to one test.
 pub fn temp_dir(name: &str) -> PathBuf {
