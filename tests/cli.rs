@@ -15,7 +15,7 @@ fn bad_scenes_are_reported_with_their_file() {
     assert_rejected(&[missing.to_str().unwrap(), "-o", o], &out, &["missing.obj", "cannot read OBJ"]);
 
     let broken = write_scene(&dir, "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n", None);
-    assert_rejected(&[broken.to_str().unwrap(), "-o", o], &out, &["s.obj", "malformed OBJ"]);
+    assert_rejected(&[broken.to_str().unwrap(), "-o", o], &out, &["s.obj:4", "out of range"]);
 
     let no_mtl = write_scene(&dir, &format!("mtllib nothere.mtl\nusemtl a\n{TRIANGLE}"), None);
     assert_rejected(&[no_mtl.to_str().unwrap(), "-o", o], &out, &["nothere.mtl", "cannot read MTL"]);

@@ -49,6 +49,7 @@ pub fn load(path: &Path) -> Result<SceneDesc, Error> {
 
 fn load_obj(obj_path: &Path, file: SceneFile) -> Result<SceneDesc, Error> {
     let text = std::fs::read_to_string(obj_path).map_err(|e| Error::at(obj_path, format!("cannot read OBJ: {e}")))?;
+    check_obj(obj_path, &text)?;
     let dir = obj_path.parent().unwrap_or(Path::new("")).to_path_buf();
     let mtl_error: RefCell<Option<Error>> = RefCell::new(None);
     let options = tobj::LoadOptions { single_index: true, triangulate: true, ignore_points: true, ignore_lines: true };
@@ -122,26 +123,72 @@ fn load_obj(obj_path: &Path, file: SceneFile) -> Result<SceneDesc, Error> {
             desc.triangle_material.push(material);
         }
     }
-    let finite3 = |v: &[Vec3A]| v.iter().all(|p| p.is_finite());
-    let finite_uv = desc.uvs.as_ref().is_none_or(|u| u.iter().all(|t| t.is_finite()));
-    if !finite3(&desc.positions) || !desc.normals.as_deref().is_none_or(finite3) || !finite_uv {
-        return Err(non_finite_error(obj_path, &text));
-    }
     if desc.triangles.is_empty() {
         return Err(Error::at(obj_path, "no faces to render"));
     }
     Ok(desc)
 }
 
-/// Names the first `v`/`vn`/`vt` line with a NaN or infinite number.
-fn non_finite_error(obj_path: &Path, text: &str) -> Error {
+/// Checks the statements fastpt renders, so that bad data gets its line number: vertex data
+/// finite, faces of 3 or more vertices, every index naming an element defined before it.
+/// tobj would silently drop 2-vertex faces, ignore `vt`/`vn` indices into empty arrays and
+/// accept NaN; faces of more than 3 vertices it splits into a fan from the first vertex.
+fn check_obj(obj_path: &Path, text: &str) -> Result<(), Error> {
+    // Elements defined so far: `v`, `vt`, `vn`.
+    let mut counts = [0usize; 3];
     for (index, line) in text.lines().enumerate() {
+        let bad = |problem: String| Error::at_line(obj_path, index + 1, problem);
         let mut words = line.split_whitespace();
-        if let Some(kind @ ("v" | "vn" | "vt")) = words.next() {
-            if words.any(|w| w.parse::<f32>().is_ok_and(|v| !v.is_finite())) {
-                return Error::at_line(obj_path, index + 1, format!("non-finite number in `{kind}` data"));
+        let Some(kind) = words.next() else { continue };
+        let (slot, arities): (usize, &[usize]) = match kind {
+            "v" => (0, &[3, 4, 6]),
+            "vt" => (1, &[2, 3]),
+            "vn" => (2, &[3]),
+            "f" => {
+                let vertices: Vec<&str> = words.collect();
+                if vertices.len() < 3 {
+                    return Err(bad(format!("face with {} vertices (at least 3 needed)", vertices.len())));
+                }
+                for vertex in vertices {
+                    check_face_vertex(vertex, &counts).map_err(bad)?;
+                }
+                continue;
             }
+            _ => continue,
+        };
+        let numbers: Vec<f32> = words
+            .map(|w| w.parse::<f32>().map_err(|_| bad(format!("`{kind}`: `{w}` is not a number"))))
+            .collect::<Result<_, _>>()?;
+        if !arities.contains(&numbers.len()) {
+            return Err(bad(format!("`{kind}` with {} numbers (expects {arities:?})", numbers.len())));
+        }
+        // A fourth `v` number is w, which tobj divides the position by.
+        let values = match numbers[..] {
+            [x, y, z, w] if kind == "v" => [x / w, y / w, z / w].to_vec(),
+            _ => numbers,
+        };
+        if !values.iter().all(|v| v.is_finite()) {
+            return Err(bad(format!("non-finite number in `{kind}` data")));
+        }
+        counts[slot] += 1;
+    }
+    Ok(())
+}
+
+/// One `v`, `v/vt`, `v//vn` or `v/vt/vn` of a face: 1-based, or negative counting back.
+fn check_face_vertex(vertex: &str, counts: &[usize; 3]) -> Result<(), String> {
+    let parts: Vec<&str> = vertex.split('/').collect();
+    if parts.len() > 3 || parts[0].is_empty() {
+        return Err(format!("`{vertex}` is not a face vertex (v, v/vt, v//vn or v/vt/vn)"));
+    }
+    for ((part, name), &count) in parts.iter().zip(["v", "vt", "vn"]).zip(counts) {
+        if part.is_empty() {
+            continue;
+        }
+        let i: i64 = part.parse().map_err(|_| format!("`{part}` is not a `{name}` index"))?;
+        if i == 0 || i.unsigned_abs() > count as u64 {
+            return Err(format!("`{name}` index {i} out of range: {count} `{name}` defined before this face"));
         }
     }
-    Error::at(obj_path, "non-finite vertex data")
+    Ok(())
 }

@@ -1,0 +1,82 @@
+//! Hostile input end to end on the binary: every case exits 2 with one stderr line naming the
+//! file (or flag) and the problem, never panics, and writes no output. Cases already in
+//! tests/cli.rs (a missing OBJ, MTL or texture, a missing output directory) are not repeated.
+
+mod common;
+
+use common::{assert_rejected, fastpt, stderr, temp_dir, write_scene};
+use std::path::Path;
+
+/// Small and quick: bad input must be refused long before these matter.
+const SMALL: [&str; 6] = ["--width", "8", "--height", "8", "--spp", "1"];
+
+/// `scene` rendered to `output` with `SMALL` and then `flags` is rejected with `needles`.
+fn assert_render_rejected(scene: &Path, output: &Path, flags: &[&str], needles: &[&str]) {
+    let args = [&[scene.to_str().unwrap(), "-o", output.to_str().unwrap(), "-q"], &SMALL[..], flags].concat();
+    assert_rejected(&args, output, needles);
+}
+
+const V3: &str = "v 0 0 0\nv 1 0 0\nv 0 1 0\n";
+
+#[test]
+fn bad_obj_files_are_refused_with_their_line() {
+    let dir = temp_dir("bad-obj");
+    let out = dir.join("out.png");
+    let cases: Vec<(String, &[&str])> = vec![
+        // Truncated in a vertex, and cut mid-face.
+        ("v 0 0 0\nv 1 0 0\nv 0 1".into(), &["s.obj:3", "`v` with 2 numbers"]),
+        (format!("{V3}f 1 2"), &["s.obj:4", "face with 2 vertices"]),
+        (format!("{V3}f 1 2 -"), &["s.obj:4", "`-` is not a `v` index"]),
+        // Indices: negative past the start, zero, past the end, overflowing, into empty arrays.
+        (format!("{V3}f 1 2 -4\n"), &["s.obj:4", "`v` index -4 out of range"]),
+        (format!("{V3}f 0 1 2\n"), &["s.obj:4", "`v` index 0 out of range"]),
+        (format!("{V3}f 1 2 4\n"), &["s.obj:4", "`v` index 4 out of range"]),
+        (format!("{V3}f 1 2 99999999999999999999\n"), &["s.obj:4", "not a `v` index"]),
+        (format!("{V3}f 1/1 2/1 3/1\n"), &["s.obj:4", "`vt` index 1 out of range"]),
+        (format!("{V3}vn 0 0 1\nf 1//1 2//1 3//2\n"), &["s.obj:5", "`vn` index 2 out of range"]),
+        (format!("{V3}f 1/1/1/1 2 3\n"), &["s.obj:4", "not a face vertex"]),
+        // A face that refers to a vertex defined only after it.
+        ("v 0 0 0\nv 1 0 0\nf 1 2 3\nv 0 1 0\n".into(), &["s.obj:3", "`v` index 3 out of range"]),
+        // A 2-vertex face among good ones is not silently dropped.
+        (format!("{V3}f 1 2 3\nf 1 2\n"), &["s.obj:5", "face with 2 vertices"]),
+        // Non-finite vertex data, used by a face or not, with or without a texture.
+        ("v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n".into(), &["s.obj:2", "non-finite number in `v`"]),
+        ("v 0 0 0\nv 1 0 0\nv 0 -inf 0\nf 1 2 3\n".into(), &["s.obj:3", "non-finite number in `v`"]),
+        // w = 0 divides the position by zero.
+        ("v 0 0 0\nv 1 0 0 0\nv 0 1 0\nf 1 2 3\n".into(), &["s.obj:2", "non-finite number in `v`"]),
+        (format!("{V3}vn 0 0 NaN\nvn 0 0 1\nvn 0 0 1\nf 1//1 2//2 3//3\n"), &["s.obj:4", "non-finite number in `vn`"]),
+        (format!("{V3}vn 0 0 1e39\nf 1 2 3\n"), &["s.obj:4", "non-finite number in `vn`"]),
+        (format!("{V3}vt 0 inf\nvt 0 0\nvt 1 1\nf 1/1 2/2 3/3\n"), &["s.obj:4", "non-finite number in `vt`"]),
+        (format!("{V3}f 1 2 3\nvt nan 0\n"), &["s.obj:5", "non-finite number in `vt`"]),
+        (format!("{V3}vt 0 zero\nf 1 2 3\n"), &["s.obj:4", "`zero` is not a number"]),
+    ];
+    for (obj, needles) in &cases {
+        let scene = write_scene(&dir, obj, None);
+        assert_render_rejected(&scene, &out, &[], needles);
+    }
+    // Binary garbage: every byte value, so not UTF-8.
+    std::fs::write(dir.join("s.obj"), (0..=255u8).cycle().take(4096).collect::<Vec<u8>>()).unwrap();
+    assert_render_rejected(&dir.join("s.obj"), &out, &[], &["s.obj", "cannot read OBJ", "UTF-8"]);
+}
+
+/// Faces of more than three vertices are split into a fan from their first vertex; a 10⁵-gon
+/// (a pie: the centre, then points on a circle) gives its 99998 triangles.
+#[test]
+fn a_face_of_a_hundred_thousand_vertices_is_triangulated() {
+    let dir = temp_dir("big-face");
+    let n = 100_000;
+    let mut obj = String::from("v 0 0 0\n");
+    for i in 0..n - 1 {
+        let angle = 6.0 * i as f64 / n as f64;
+        obj += &format!("v {} {} 0\n", angle.cos(), angle.sin());
+    }
+    obj += "f";
+    for i in 1..=n {
+        obj += &format!(" {i}");
+    }
+    let scene = write_scene(&dir, &obj, None);
+    let run = fastpt(&[&["bench", scene.to_str().unwrap(), "--rays", "64", "--rounds", "1", "-q"], &SMALL[..]].concat());
+    let out = String::from_utf8_lossy(&run.stdout);
+    assert_eq!(run.status.code(), Some(0), "{}", stderr(&run));
+    assert!(out.contains(": 99998 triangles,"), "{out}");
+}
