@@ -63,6 +63,9 @@ impl Texture {
     }
 }
 
+/// The most memory a texture's decoded image may take.
+pub const MAX_TEXTURE_BYTES: u64 = 512 << 20;
+
 /// Linear RGB texels, decoded once from sRGB at load time.
 #[derive(Debug)]
 pub struct ImageTexture {
@@ -73,7 +76,17 @@ pub struct ImageTexture {
 
 impl ImageTexture {
     pub fn load(path: &Path) -> Result<ImageTexture, Error> {
-        let image = image::open(path).map_err(|e| Error::at(path, format!("cannot read texture: {e}")))?;
+        let cannot_read = |e: image::ImageError| match e {
+            image::ImageError::Limits(_) => Error::at(path, format!("texture too large: decoding it needs more than {} MiB", MAX_TEXTURE_BYTES >> 20)),
+            e => Error::at(path, format!("cannot read texture: {e}")),
+        };
+        let mut reader = image::ImageReader::open(path).map_err(|e| cannot_read(e.into()))?;
+        // The decoder checks the header's size against the limit before allocating, so a
+        // header claiming 10⁶×10⁶ pixels costs nothing.
+        let mut limits = image::Limits::default();
+        limits.max_alloc = Some(MAX_TEXTURE_BYTES);
+        reader.limits(limits);
+        let image = reader.decode().map_err(cannot_read)?;
         let rgb = image.to_rgb8();
         let (width, height) = (rgb.width() as usize, rgb.height() as usize);
         if width == 0 || height == 0 {

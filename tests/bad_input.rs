@@ -80,3 +80,54 @@ fn a_face_of_a_hundred_thousand_vertices_is_triangulated() {
     assert_eq!(run.status.code(), Some(0), "{}", stderr(&run));
     assert!(out.contains(": 99998 triangles,"), "{out}");
 }
+
+/// A PNG that claims `width`×`height` pixels and holds none.
+fn png_claiming(width: u32, height: u32) -> Vec<u8> {
+    let chunk = |kind: &[u8], data: &[u8]| {
+        let mut crc_input = kind.to_vec();
+        crc_input.extend_from_slice(data);
+        [&(data.len() as u32).to_be_bytes()[..], &crc_input, &crc32(&crc_input).to_be_bytes()].concat()
+    };
+    let ihdr = [&width.to_be_bytes()[..], &height.to_be_bytes(), &[8, 2, 0, 0, 0]].concat();
+    [&b"\x89PNG\r\n\x1a\n"[..], &chunk(b"IHDR", &ihdr), &chunk(b"IDAT", &[]), &chunk(b"IEND", &[])].concat()
+}
+
+/// PNG's CRC-32 (ISO 3309), bit by bit: the decoder checks it before reading the size.
+fn crc32(bytes: &[u8]) -> u32 {
+    let mut crc = !0u32;
+    for &b in bytes {
+        crc ^= b as u32;
+        for _ in 0..8 {
+            crc = if crc & 1 == 1 { 0xEDB8_8320 ^ (crc >> 1) } else { crc >> 1 };
+        }
+    }
+    !crc
+}
+
+#[test]
+fn bad_textures_are_refused_without_allocating() {
+    let dir = temp_dir("bad-texture");
+    let out = dir.join("out.png");
+    let obj = format!("mtllib s.mtl\nusemtl a\n{V3}vt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n");
+    let scene = write_scene(&dir, &obj, Some("newmtl a\nmap_Kd tex.png\n"));
+    let texture = dir.join("tex.png");
+    let mut good = Vec::new();
+    image::RgbImage::from_pixel(4, 4, image::Rgb([200, 100, 50]))
+        .write_to(&mut std::io::Cursor::new(&mut good), image::ImageFormat::Png)
+        .unwrap();
+    let cases: Vec<(Vec<u8>, &[&str])> = vec![
+        ((0..=255u8).rev().cycle().take(1000).collect(), &["tex.png", "cannot read texture"]),
+        (Vec::new(), &["tex.png", "cannot read texture"]),
+        (good[..good.len() / 2].to_vec(), &["tex.png", "cannot read texture"]),
+        // 10⁶×10⁶ RGB is 3 TB: refused from the header.
+        (png_claiming(1_000_000, 1_000_000), &["tex.png", "texture too large", "512 MiB"]),
+    ];
+    for (bytes, needles) in &cases {
+        std::fs::write(&texture, bytes).unwrap();
+        assert_render_rejected(&scene, &out, &[], needles);
+    }
+    // The same scene with the good texture renders, so the cases above fail for their bytes.
+    std::fs::write(&texture, &good).unwrap();
+    let run = fastpt(&[&[scene.to_str().unwrap(), "-o", out.to_str().unwrap(), "-q"], &SMALL[..]].concat());
+    assert_eq!(run.status.code(), Some(0), "{}", stderr(&run));
+}
