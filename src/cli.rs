@@ -306,18 +306,16 @@ pub fn prepare(options: &Options, desc: &SceneDesc) -> Result<Job, Error> {
         dir_lights: [&file.dir_light[..], &options.dir_light[..]].concat(),
         environment: options.environment.or(file.environment.map(Vec3A::from)),
     };
+    let (width, height) = (options.width.or(render.width).unwrap_or(512), options.height.or(render.height).unwrap_or(512));
+    // Checked before anything is allocated per pixel.
+    if width as u64 * height as u64 > MAX_PIXELS {
+        let source = source_of(options.width.is_some() || options.height.is_some(), "--width, --height", desc);
+        return Err(Error::msg(format!("{source}: {width}x{height} is more than the limit of {MAX_PIXELS} (2^25) pixels")));
+    }
     let scene = Scene::compile(desc, &extra, light_select);
-    let obj = desc.obj_path.display();
     if scene.triangles.is_empty() {
         return Err(Error::at(&desc.obj_path, "every triangle has zero area"));
     }
-    if scene.skipped_triangles > 0 {
-        eprintln!("fastpt: warning: {obj}: skipped {} zero-area triangles", scene.skipped_triangles);
-    }
-    if scene.default_environment {
-        eprintln!("fastpt: note: {obj}: the scene has no light; using a uniform white environment");
-    }
-    let (width, height) = (options.width.or(render.width).unwrap_or(512), options.height.or(render.height).unwrap_or(512));
     let cam = &file.camera;
     let fov = options.fov.or(cam.fov).unwrap_or(40.0);
     let framed = frame_bounds(scene.bounds.0, scene.bounds.1, fov, width as f32 / height as f32);
@@ -327,9 +325,30 @@ pub fn prepare(options: &Options, desc: &SceneDesc) -> Result<Job, Error> {
         up: options.up.or(cam.up.map(Vec3A::from)).unwrap_or(Vec3A::Y),
         fov,
     };
-    let camera = Camera::new(&desc_camera, width, height)
-        .ok_or_else(|| Error::msg("degenerate camera: the eye is on the look-at point or up is parallel to the view"))?;
+    let camera = Camera::new(&desc_camera, width, height).ok_or_else(|| {
+        let source = source_of(options.eye.is_some() || options.look_at.is_some() || options.up.is_some(), "--eye, --look-at, --up", desc);
+        Error::msg(format!("{source}: degenerate camera: the eye is on the look-at point or up is parallel to the view"))
+    })?;
+    // Only now, so that an error is the only line bad input prints.
+    let obj = desc.obj_path.display();
+    if scene.skipped_triangles > 0 {
+        eprintln!("fastpt: warning: {obj}: skipped {} zero-area triangles", scene.skipped_triangles);
+    }
+    if scene.default_environment {
+        eprintln!("fastpt: note: {obj}: the scene has no light; using a uniform white environment");
+    }
     Ok(Job { scene, camera, settings, aovs })
+}
+
+/// The most pixels an image may have (8K UHD fits): a render takes about 450 bytes per pixel.
+pub const MAX_PIXELS: u64 = 1 << 25;
+
+/// What to blame for a bad setting: the flags if any was given, else the scene file.
+fn source_of(from_flags: bool, flags: &str, desc: &SceneDesc) -> String {
+    match &desc.file_path {
+        Some(path) if !from_flags => path.display().to_string(),
+        _ => flags.to_string(),
+    }
 }
 
 /// The end-of-render line: size, samples, passes and rates.

@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{assert_rejected, fastpt, stderr, temp_dir, write_scene};
+use common::{assert_rejected, fastpt, stderr, temp_dir, write_scene, TRIANGLE};
 use std::path::Path;
 
 /// Small and quick: bad input must be refused long before these matter.
@@ -130,4 +130,50 @@ fn bad_textures_are_refused_without_allocating() {
     std::fs::write(&texture, &good).unwrap();
     let run = fastpt(&[&[scene.to_str().unwrap(), "-o", out.to_str().unwrap(), "-q"], &SMALL[..]].concat());
     assert_eq!(run.status.code(), Some(0), "{}", stderr(&run));
+}
+
+#[test]
+fn bad_scene_files_name_the_file_and_key() {
+    let dir = temp_dir("bad-toml");
+    let out = dir.join("out.png");
+    let scene = write_scene(&dir, TRIANGLE, None);
+    let cases: &[(&str, &[&str])] = &[
+        ("[render]\nspp = \"many\"\n", &["s.toml:2", "invalid type"]),
+        ("[camera]\neye = [1, 2]\n", &["s.toml:2", "length"]),
+        ("[render]\nseed = -1\n", &["s.toml:2", "-1"]),
+        ("resolution = 3\n", &["s.toml:1", "unknown field `resolution`"]),
+        ("[camera]\nzoom = 2\n", &["s.toml:2", "unknown field `zoom`"]),
+        ("[camera]\nlook_at = [0, 0, 0]\n", &["s.toml:2", "unknown field `look_at`"]),
+        ("[[point-light]]\nposition = [0, 1, 0]\npower = [1, 1, 1]\n", &["s.toml", "power"]),
+        ("this is not toml\n", &["s.toml:1"]),
+        ("[camera]\neye = [nan, 0, 5]\n", &["s.toml", "non-finite"]),
+        ("[camera]\nfov = inf\n", &["s.toml", "non-finite"]),
+        ("environment = [1, inf, 1]\n", &["s.toml", "non-finite"]),
+        ("environment = [1, -1, 1]\n", &["s.toml", "environment", "non-negative"]),
+        ("[render]\ntime = inf\n", &["s.toml", "render.time"]),
+        ("[render]\ntarget-error = nan\n", &["s.toml", "render.target-error"]),
+        ("[render]\nerror-floor = -0.1\n", &["s.toml", "render.error-floor"]),
+        ("[render]\nmin-spp = 2\n", &["s.toml", "render.min-spp"]),
+        ("[render]\nspp = 0\n", &["s.toml", "render.spp"]),
+        ("[render]\nwidth = 0\n", &["s.toml", "render.width"]),
+        ("[render]\nheight = 100000\n", &["s.toml", "render.height"]),
+        ("[render]\nwidth = 65536\nheight = 65536\n", &["s.toml", "65536x65536", "limit"]),
+        ("[camera]\nfov = 180\n", &["s.toml", "camera.fov"]),
+        ("[camera]\neye = [1, 2, 3]\nlook-at = [1, 2, 3]\n", &["s.toml", "degenerate camera"]),
+        ("[camera]\neye = [0, 0, 5]\nlook-at = [0, 0, 0]\nup = [0, 0, 2]\n", &["s.toml", "degenerate camera"]),
+        ("[[point-light]]\nposition = [0, 1, 0]\nintensity = [1, -1, 1]\n", &["s.toml", "point light"]),
+        ("[[spot-light]]\nposition = [0, 1, 0]\nlook-at = [0, 0, 0]\nintensity = [1, 1, 1]\ncone-angle = nan\n", &["s.toml", "spot light"]),
+        ("[[dir-light]]\ndirection = [0, 0, 0]\nirradiance = [1, 1, 1]\n", &["s.toml", "directional light"]),
+    ];
+    // Without SMALL, whose flags would override the file's size.
+    let rejected = |scene: &Path, needles: &[&str]| assert_rejected(&[scene.to_str().unwrap(), "-o", out.to_str().unwrap(), "-q"], &out, needles);
+    for (toml, needles) in cases {
+        std::fs::write(dir.join("s.toml"), toml).unwrap();
+        rejected(&scene, needles);
+    }
+    // Given on the command line, the file must name an OBJ that exists.
+    std::fs::write(dir.join("s.toml"), "[render]\nspp = 1\n").unwrap();
+    rejected(&dir.join("s.toml"), &["s.toml", "missing `obj"]);
+    std::fs::write(dir.join("s.toml"), "obj = \"elsewhere.obj\"\n").unwrap();
+    rejected(&dir.join("s.toml"), &["elsewhere.obj", "cannot read OBJ"]);
 }

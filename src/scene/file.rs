@@ -90,6 +90,29 @@ pub struct DirLight {
     pub irradiance: [f32; 3],
 }
 
+impl RenderFile {
+    /// The ranges the flags of the same names enforce.
+    fn check(&self) -> Result<(), String> {
+        for (key, size) in [("width", self.width), ("height", self.height)] {
+            if size.is_some_and(|n| !(1..=65536).contains(&n)) {
+                return Err(format!("render.{key}: must be in 1..=65536"));
+            }
+        }
+        if self.spp == Some(0) {
+            return Err("render.spp: must be at least 1".into());
+        }
+        if self.min_spp.is_some_and(|n| n < 8) {
+            return Err("render.min-spp: must be at least 8".into());
+        }
+        let positive = |v: Option<f64>| v.is_none_or(|v| v.is_finite() && v > 0.0);
+        let floats = [("time", self.time), ("target-error", self.target_error.map(f64::from)), ("error-floor", self.error_floor.map(f64::from))];
+        match floats.iter().find(|(_, v)| !positive(*v)) {
+            Some((key, _)) => Err(format!("render.{key}: must be a positive finite number")),
+            None => Ok(()),
+        }
+    }
+}
+
 impl SpotLight {
     /// `None` unless the axis is well defined and the angles lie in (0, 180) with delta ≤ angle.
     pub fn validated(self) -> Option<SpotLight> {
@@ -118,8 +141,13 @@ impl SceneFile {
     pub fn read(path: &Path) -> Result<SceneFile, Error> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::at(path, format!("cannot read scene file: {e}")))?;
         let file: SceneFile = toml::from_str(&text).map_err(|e| {
-            let line = e.span().map(|s| text[..s.start].lines().count().max(1));
             let what = e.message().to_string();
+            let mut line = e.span().map(|s| text[..s.start].lines().count().max(1));
+            // toml points an unknown key at its table's header; the key's own line helps more.
+            if let (Some(table), Some(key)) = (line, what.strip_prefix("unknown field `").and_then(|rest| rest.split('`').next())) {
+                let is_key = |l: &str| l.split('=').next().is_some_and(|k| k.trim() == key);
+                line = text.lines().skip(table - 1).position(is_key).map(|i| table + i).or(line);
+            }
             match line {
                 Some(line) => Error::at_line(path, line, what),
                 None => Error::at(path, what),
@@ -131,8 +159,22 @@ impl SceneFile {
         if !vectors.iter().flatten().all(|v| finite(v)) || !camera.fov.is_none_or(f32::is_finite) {
             return Err(Error::at(path, "non-finite number in camera or environment"));
         }
-        if file.point_light.iter().any(|l| !finite(&l.position) || !finite(&l.intensity)) {
-            return Err(Error::at(path, "non-finite number in a point light"));
+        if file.environment.is_some_and(|e| e.iter().any(|&v| v < 0.0)) {
+            return Err(Error::at(path, "environment: radiance must be non-negative"));
+        }
+        if camera.fov.is_some_and(|fov| !(fov > 0.0 && fov < 180.0)) {
+            return Err(Error::at(path, "camera.fov: the field of view must be in (0, 180) degrees"));
+        }
+        if let (Some(eye), Some(look_at)) = (camera.eye, camera.look_at) {
+            let view = glam::Vec3A::from(look_at) - glam::Vec3A::from(eye);
+            let up = camera.up.map_or(glam::Vec3A::Y, glam::Vec3A::from);
+            if view.cross(up).try_normalize().is_none() {
+                return Err(Error::at(path, "degenerate camera: eye = look-at, or up parallel to the view"));
+            }
+        }
+        file.render.check().map_err(|problem| Error::at(path, problem))?;
+        if file.point_light.iter().any(|l| !finite(&l.position) || !finite(&l.intensity) || l.intensity.iter().any(|&i| i < 0.0)) {
+            return Err(Error::at(path, "bad point light: needs finite numbers and intensity ≥ 0"));
         }
         if file.spot_light.iter().any(|l| l.validated().is_none()) {
             return Err(Error::at(path, "bad spot light: needs position ≠ look-at, 0 ≤ cone-delta ≤ cone-angle < 180, intensity ≥ 0"));

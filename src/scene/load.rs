@@ -31,23 +31,28 @@ pub struct SceneDesc {
     pub triangle_material: Vec<u32>,
     pub materials: Vec<MaterialDesc>,
     pub file: SceneFile,
+    /// Where `file` came from; `None` when there was no scene file.
+    pub file_path: Option<PathBuf>,
 }
 
 /// Loads `path`: an OBJ (with `<name>.toml` beside it if present) or a `.toml` naming its OBJ.
 pub fn load(path: &Path) -> Result<SceneDesc, Error> {
-    let (obj_path, file) = if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) {
+    let (obj_path, file, file_path) = if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) {
         let file = SceneFile::read(path)?;
         let obj = file.obj.clone().ok_or_else(|| Error::at(path, "missing `obj = \"<file>.obj\"`"))?;
-        (path.parent().unwrap_or(Path::new("")).join(obj), file)
+        (path.parent().unwrap_or(Path::new("")).join(obj), file, Some(path.to_path_buf()))
     } else {
         let sidecar = path.with_extension("toml");
-        let file = if sidecar.is_file() { SceneFile::read(&sidecar)? } else { SceneFile::default() };
-        (path.to_path_buf(), file)
+        if sidecar.is_file() {
+            (path.to_path_buf(), SceneFile::read(&sidecar)?, Some(sidecar))
+        } else {
+            (path.to_path_buf(), SceneFile::default(), None)
+        }
     };
-    load_obj(&obj_path, file)
+    load_obj(&obj_path, file, file_path)
 }
 
-fn load_obj(obj_path: &Path, file: SceneFile) -> Result<SceneDesc, Error> {
+fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>) -> Result<SceneDesc, Error> {
     let text = std::fs::read_to_string(obj_path).map_err(|e| Error::at(obj_path, format!("cannot read OBJ: {e}")))?;
     check_obj(obj_path, &text)?;
     let dir = obj_path.parent().unwrap_or(Path::new("")).to_path_buf();
@@ -96,6 +101,7 @@ fn load_obj(obj_path: &Path, file: SceneFile) -> Result<SceneDesc, Error> {
         triangle_material: Vec::new(),
         materials,
         file,
+        file_path,
     };
     let default_material = desc.materials.len() as u32;
     for model in &models {
