@@ -23,7 +23,9 @@ use std::time::Instant;
     about = "A physically based CPU path tracer for OBJ+MTL scenes",
     disable_version_flag = true,
     args_conflicts_with_subcommands = true,
-    subcommand_negates_reqs = true
+    subcommand_negates_reqs = true,
+    // A repeated flag takes its last value, as in most Unix tools and `converge --variant`.
+    args_override_self = true
 )]
 pub struct Cli {
     #[command(subcommand)]
@@ -37,10 +39,11 @@ pub struct Cli {
 #[derive(clap::Subcommand, Debug, Clone)]
 pub enum Command {
     /// Measure ray and sample throughput on a scene (same flags as a render, plus these).
+    #[command(args_override_self = true)]
     Bench {
-        /// Rays per query kind.
-        #[arg(long, default_value_t = 1 << 20)]
-        rays: usize,
+        /// Rays per query kind (at most 2^26, about 3 GB of rays and hits).
+        #[arg(long, default_value_t = 1 << 20, value_parser = clap::value_parser!(u32).range(1..=1 << 26))]
+        rays: u32,
         /// Timed rounds per measurement; the median is reported.
         #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..))]
         rounds: u32,
@@ -135,7 +138,7 @@ pub struct Options {
     #[arg(long, value_parser = parse_dir_light, allow_hyphen_values = true)]
     pub dir_light: Vec<DirLight>,
     /// Constant environment radiance r,g,b [default: none, or white if the scene has no light].
-    #[arg(long, value_parser = parse_vec3)]
+    #[arg(long, value_parser = parse_radiance, allow_hyphen_values = true)]
     pub environment: Option<Vec3A>,
     /// Random seed; the image is a pure function of scene, settings and seed [default: 0].
     #[arg(long)]
@@ -144,7 +147,7 @@ pub struct Options {
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1024))]
     pub threads: Option<u32>,
     /// PNG only: scale radiance by 2^EXPOSURE before encoding.
-    #[arg(long, default_value_t = 0.0, value_parser = parse_finite)]
+    #[arg(long, default_value_t = 0.0, value_parser = parse_finite, allow_hyphen_values = true)]
     pub exposure: f32,
     /// No progress bar.
     #[arg(long, short)]
@@ -178,6 +181,11 @@ fn parse_numbers<const N: usize>(s: &str) -> Result<[f32; N], String> {
 
 fn parse_vec3(s: &str) -> Result<Vec3A, String> {
     parse_numbers::<3>(s).map(Vec3A::from)
+}
+
+fn parse_radiance(s: &str) -> Result<Vec3A, String> {
+    let radiance = parse_vec3(s)?;
+    if radiance.min_element() < 0.0 { Err("radiance must be non-negative".into()) } else { Ok(radiance) }
 }
 
 fn parse_positive<T: std::str::FromStr + PartialOrd + Default + Copy + Into<f64>>(s: &str) -> Result<T, String> {
@@ -397,7 +405,7 @@ fn load_job(options: &Options) -> Result<(Job, Box<dyn accel::Backend>, Setup), 
     Ok((job, backend, Setup { load, build: build_start.elapsed().as_secs_f64() }))
 }
 
-fn bench(options: &Options, rays: usize, rounds: u32) -> Result<(), Error> {
+fn bench(options: &Options, rays: u32, rounds: u32) -> Result<(), Error> {
     use crate::bench::*;
     use crate::accel::Coherence;
     let (job, backend, setup) = load_job(options)?;
@@ -407,7 +415,7 @@ fn bench(options: &Options, rays: usize, rounds: u32) -> Result<(), Error> {
     println!("scene {}: {} triangles, build {build_seconds:.3} s, {} threads", options.scene.as_ref().map_or(String::new(), |p| p.display().to_string()), job.scene.triangles.len(), pool.current_num_threads());
     let rounds = rounds as usize;
     let b = backend.as_ref();
-    let (incoherent, camera) = (incoherent_rays(&job.scene, rays, 1), camera_rays(&job.camera));
+    let (incoherent, camera) = (incoherent_rays(&job.scene, rays as usize, 1), camera_rays(&job.camera));
     let hits = pool.install(|| intersect_all(b, &incoherent, Coherence::Incoherent));
     let shadows = shadow_segments(&incoherent, &hits);
     let rate = |n: usize, s: f64| n as f64 / s / 1e6;
@@ -456,6 +464,16 @@ fn run(options: &Options) -> Result<(), Error> {
     Ok(())
 }
 
+/// clap's message on one line: its first paragraph says what is wrong (a missing argument's
+/// name is on the paragraph's second line); usage and tips follow.
+pub fn clap_message(e: &clap::Error) -> String {
+    let text = e.to_string();
+    let paragraph: Vec<&str> = text.lines().take_while(|l| !l.trim().is_empty()).map(str::trim).collect();
+    let message = paragraph.join(" ");
+    let message = message.trim_start_matches("error: ");
+    if message.is_empty() { "bad arguments".to_string() } else { message.to_string() }
+}
+
 /// Runs the command line; returns the process exit code (2 for any error).
 pub fn main() -> i32 {
     let cli = match Cli::try_parse() {
@@ -465,10 +483,7 @@ pub fn main() -> i32 {
             return 0;
         }
         Err(e) => {
-            // clap's message is several lines; the first says what is wrong.
-            let text = e.to_string();
-            let first = text.lines().next().unwrap_or("bad arguments").trim_start_matches("error: ");
-            eprintln!("fastpt: error: {first}");
+            eprintln!("fastpt: error: {}", clap_message(&e));
             return 2;
         }
     };

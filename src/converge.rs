@@ -198,17 +198,11 @@ fn split(args: &[String]) -> (Vec<String>, Vec<String>) {
     (own, render)
 }
 
-/// The first line of a clap error, as `cli::main` reports them.
-fn clap_message(e: &clap::Error) -> String {
-    let text = e.to_string();
-    text.lines().next().unwrap_or("bad arguments").trim_start_matches("error: ").to_string()
-}
-
 /// Render flags through `Cli`, with a repeated flag overriding the earlier one.
 fn parse_render(argv: &[String]) -> Result<Options, String> {
-    let command = Cli::command().args_override_self(true);
-    let matches = command.try_get_matches_from(std::iter::once("fastpt".to_string()).chain(argv.iter().cloned())).map_err(|e| clap_message(&e))?;
-    let cli = Cli::from_arg_matches(&matches).map_err(|e| clap_message(&e))?;
+    let command = Cli::command();
+    let matches = command.try_get_matches_from(std::iter::once("fastpt".to_string()).chain(argv.iter().cloned())).map_err(|e| cli::clap_message(&e))?;
+    let cli = Cli::from_arg_matches(&matches).map_err(|e| cli::clap_message(&e))?;
     match cli.command {
         None if !cli.render.version => Ok(cli.render),
         _ => Err("expected a scene and render flags".into()),
@@ -346,7 +340,7 @@ fn check_writable_csv(path: &Path) -> Result<(), Error> {
 
 fn run(args: &[String]) -> Result<(), Error> {
     let (own, render) = split(args);
-    let flags = Flags::try_parse_from(std::iter::once("fastpt converge".to_string()).chain(own)).map_err(|e| Error::msg(clap_message(&e)))?;
+    let flags = Flags::try_parse_from(std::iter::once("fastpt converge".to_string()).chain(own)).map_err(|e| Error::msg(cli::clap_message(&e)))?;
     let budgets = match (&flags.spp, &flags.times) {
         (_, Some(times)) => Budgets::Seconds(times.0.clone()),
         (Some(spp), None) => Budgets::Spp(spp.0.clone()),

@@ -177,3 +177,130 @@ fn bad_scene_files_name_the_file_and_key() {
     std::fs::write(dir.join("s.toml"), "obj = \"elsewhere.obj\"\n").unwrap();
     rejected(&dir.join("s.toml"), &["elsewhere.obj", "cannot read OBJ"]);
 }
+
+#[test]
+fn bad_flag_values_name_the_flag() {
+    let dir = temp_dir("bad-flags");
+    let out = dir.join("out.png");
+    let scene = write_scene(&dir, TRIANGLE, None);
+    let cases: &[(&[&str], &[&str])] = &[
+        (&["--spot-light", "0,2,0:0,0,0:1,1,1"], &["--spot-light", "expected x,y,z:tx,ty,tz:r,g,b:angle"]),
+        (&["--spot-light", "0,2,0:0,0,0:1,1,1:200"], &["--spot-light", "angle < 180"]),
+        (&["--spot-light", "0,2,0:0,2,0:1,1,1:30"], &["--spot-light", "position ≠ target"]),
+        (&["--spot-light", "0,2,0:0,0,0:1,1,1:30,40"], &["--spot-light", "delta ≤ angle"]),
+        (&["--spot-light", "0,2,0:0,0,0:nan,1,1:30"], &["--spot-light", "finite"]),
+        (&["--spot-light", "0,2,0:0,0,0:-1,1,1:30"], &["--spot-light", "intensity ≥ 0"]),
+        (&["--dir-light", "0,0,0:1,1,1"], &["--dir-light", "non-zero direction"]),
+        (&["--dir-light", "0,-1,0:1,-1,1"], &["--dir-light", "irradiance ≥ 0"]),
+        (&["--dir-light", "0,-1,0"], &["--dir-light", "expected dx,dy,dz:r,g,b"]),
+        (&["--dir-light", "0,-1,inf:1,1,1"], &["--dir-light", "finite"]),
+        (&["--environment", "-1,0,0"], &["--environment", "non-negative"]),
+        (&["--environment", "1,1"], &["--environment", "3 comma-separated"]),
+        (&["--environment", "1,nan,1"], &["--environment", "finite"]),
+        (&["--exposure", "nan"], &["--exposure", "finite"]),
+        (&["--exposure", "-inf"], &["--exposure", "finite"]),
+        (&["--exposure", "bright"], &["--exposure", "not a number"]),
+        (&["--threads", "0"], &["--threads", "1..=1024"]),
+        (&["--width", "0"], &["--width", "1..="]),
+        (&["--height", "0"], &["--height", "1..="]),
+        (&["--width", "65537"], &["--width", "1..=65536"]),
+        // 2^32 pixels, refused before any per-pixel allocation. These come after SMALL's 8×8,
+        // so they also show that a repeated flag takes its last value.
+        (&["--width", "65536", "--height", "65536"], &["--width, --height", "65536x65536", "limit"]),
+        (&["--width", "8192", "--height", "8192"], &["--width, --height", "8192x8192", "limit"]),
+        (&["--eye", "0,0,5", "--look-at", "0,0,0", "--up", "0,0,1"], &["--eye, --look-at, --up", "degenerate camera"]),
+        (&["--fov", "nan"], &["--fov", "finite"]),
+    ];
+    for (flags, needles) in cases {
+        assert_render_rejected(&scene, &out, flags, needles);
+    }
+    assert_rejected(&[], &out, &["<SCENE>"]);
+    assert_rejected(&[scene.to_str().unwrap(), "-o", out.to_str().unwrap(), "--bogus"], &out, &["--bogus"]);
+}
+
+#[test]
+fn a_repeated_flag_takes_its_last_value_and_repeatable_ones_add_up() {
+    use clap::Parser;
+    let dir = temp_dir("repeated-flags");
+    let scene = write_scene(&dir, TRIANGLE, None);
+    let out = dir.join("out.png");
+    let args = [scene.to_str().unwrap(), "-o", out.to_str().unwrap(), "-q", "--width", "65536", "--height", "65536", "--width", "4", "--height", "2", "--spp", "1"];
+    let run = fastpt(&args);
+    assert_eq!(run.status.code(), Some(0), "{}", stderr(&run));
+    assert_eq!(image::image_dimensions(&out).unwrap(), (4, 2));
+    let lights = ["fastpt", "s.obj", "--point-light", "0,0,1:1,1,1", "--point-light", "0,0,2:1,1,1"];
+    assert_eq!(fastpt::cli::Cli::try_parse_from(lights).unwrap().render.point_light.len(), 2);
+    // Negative values are values, not flags.
+    let run = fastpt(&[&[scene.to_str().unwrap(), "-o", out.to_str().unwrap(), "-q", "--exposure", "-1.5"], &SMALL[..]].concat());
+    assert_eq!(run.status.code(), Some(0), "{}", stderr(&run));
+}
+
+#[test]
+fn unwritable_outputs_are_refused_and_a_good_old_image_survives() {
+    let dir = temp_dir("bad-output");
+    let scene = write_scene(&dir, TRIANGLE, None);
+    // A path through a regular file.
+    let through_file = scene.join("out.png");
+    assert_rejected(&[&[scene.to_str().unwrap(), "-o", through_file.to_str().unwrap()], &SMALL[..]].concat(), &dir.join("out.png"), &["s.obj/out.png", "cannot write output"]);
+
+    let read_only = dir.join("read-only");
+    std::fs::create_dir(&read_only).unwrap();
+    let mut permissions = std::fs::metadata(&read_only).unwrap().permissions();
+    permissions.set_readonly(true);
+    std::fs::set_permissions(&read_only, permissions).unwrap();
+    if std::fs::write(read_only.join("probe"), b"").is_ok() {
+        // Root (or a file system without permissions) writes anyway; nothing to test.
+        println!("note: {} is writable despite its mode (running as root?); read-only case skipped", read_only.display());
+    } else {
+        assert_render_rejected(&scene, &read_only.join("out.png"), &[], &["read-only/out.png", "cannot write output", "ermission denied"]);
+    }
+
+    // An existing image is replaced only by a complete one: not by a run that fails on bad
+    // input, nor by one killed mid-render.
+    let out = dir.join("old.png");
+    let mut old = Vec::new();
+    image::RgbImage::from_pixel(3, 3, image::Rgb([1, 2, 3])).write_to(&mut std::io::Cursor::new(&mut old), image::ImageFormat::Png).unwrap();
+    std::fs::write(&out, &old).unwrap();
+    let bad = dir.join("bad.obj");
+    std::fs::write(&bad, "v 0 0 0\nv 1 0 0\nf 1 2 3\n").unwrap();
+    let run = fastpt(&[&[bad.to_str().unwrap(), "-o", out.to_str().unwrap()], &SMALL[..]].concat());
+    assert_eq!(run.status.code(), Some(2), "{}", stderr(&run));
+    assert_eq!(std::fs::read(&out).unwrap(), old, "a failed run changed the old image");
+
+    let mut render = std::process::Command::new(env!("CARGO_BIN_EXE_fastpt"))
+        .args([scene.to_str().unwrap(), "-o", out.to_str().unwrap(), "-q", "--width", "64", "--height", "64", "--time", "1000"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    render.kill().unwrap();
+    assert!(render.wait().unwrap().code().is_none(), "the render ended before it was killed");
+    assert_eq!(std::fs::read(&out).unwrap(), old, "a killed render changed the old image");
+    let leftovers: Vec<_> = std::fs::read_dir(&dir).unwrap().flatten().filter(|e| e.file_name().to_string_lossy().ends_with(".tmp")).collect();
+    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+}
+
+#[test]
+fn bench_input_errors_are_reported_like_a_render_s() {
+    let dir = temp_dir("bad-bench");
+    let scene = write_scene(&dir, TRIANGLE, None);
+    let s = scene.to_str().unwrap();
+    // bench writes no file; the path only lets assert_rejected check for leftovers.
+    let none = dir.join("none");
+    let cases: &[(&[&str], &[&str])] = &[
+        (&["bench"], &["<SCENE>"]),
+        (&["bench", "missing.obj"], &["missing.obj", "cannot read OBJ"]),
+        (&["bench", s, "--rays", "0"], &["--rays", "1..="]),
+        (&["bench", s, "--rays", "134217728"], &["--rays", "1..=67108864"]),
+        (&["bench", s, "--rays", "many"], &["--rays"]),
+        (&["bench", s, "--rounds", "0"], &["--rounds"]),
+        (&["bench", s, "--threads", "0"], &["--threads"]),
+        (&["bench", s, "--width", "65536", "--height", "65536"], &["--width, --height", "limit"]),
+    ];
+    for (args, needles) in cases {
+        assert_rejected(args, &none, needles);
+    }
+    std::fs::write(&scene, format!("{V3}f 1 2 5\n")).unwrap();
+    assert_rejected(&["bench", s], &none, &["s.obj:4", "`v` index 5 out of range"]);
+}
