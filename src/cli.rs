@@ -41,7 +41,7 @@ pub enum Command {
     /// Measure ray and sample throughput on a scene (same flags as a render, plus these).
     #[command(args_override_self = true)]
     Bench {
-        /// Rays per query kind (at most 2^26, about 3 GB of rays and hits).
+        /// Rays per query kind (at most 2^26, already gigabytes of rays and hits).
         #[arg(long, default_value_t = 1 << 20, value_parser = clap::value_parser!(u32).range(1..=1 << 26))]
         rays: u32,
         /// Timed rounds per measurement; the median is reported.
