@@ -31,24 +31,30 @@ pub struct SceneDesc {
     pub triangle_material: Vec<u32>,
     pub materials: Vec<MaterialDesc>,
     pub file: SceneFile,
+    /// Where `file` came from; `None` when there was no scene file.
+    pub file_path: Option<PathBuf>,
 }
 
 /// Loads `path`: an OBJ (with `<name>.toml` beside it if present) or a `.toml` naming its OBJ.
 pub fn load(path: &Path) -> Result<SceneDesc, Error> {
-    let (obj_path, file) = if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) {
+    let (obj_path, file, file_path) = if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) {
         let file = SceneFile::read(path)?;
         let obj = file.obj.clone().ok_or_else(|| Error::at(path, "missing `obj = \"<file>.obj\"`"))?;
-        (path.parent().unwrap_or(Path::new("")).join(obj), file)
+        (path.parent().unwrap_or(Path::new("")).join(obj), file, Some(path.to_path_buf()))
     } else {
         let sidecar = path.with_extension("toml");
-        let file = if sidecar.is_file() { SceneFile::read(&sidecar)? } else { SceneFile::default() };
-        (path.to_path_buf(), file)
+        if sidecar.is_file() {
+            (path.to_path_buf(), SceneFile::read(&sidecar)?, Some(sidecar))
+        } else {
+            (path.to_path_buf(), SceneFile::default(), None)
+        }
     };
-    load_obj(&obj_path, file)
+    load_obj(&obj_path, file, file_path)
 }
 
-fn load_obj(obj_path: &Path, file: SceneFile) -> Result<SceneDesc, Error> {
+fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>) -> Result<SceneDesc, Error> {
     let text = std::fs::read_to_string(obj_path).map_err(|e| Error::at(obj_path, format!("cannot read OBJ: {e}")))?;
+    check_obj(obj_path, &text)?;
     let dir = obj_path.parent().unwrap_or(Path::new("")).to_path_buf();
     let mtl_error: RefCell<Option<Error>> = RefCell::new(None);
     let options = tobj::LoadOptions { single_index: true, triangulate: true, ignore_points: true, ignore_lines: true };
@@ -95,6 +101,7 @@ fn load_obj(obj_path: &Path, file: SceneFile) -> Result<SceneDesc, Error> {
         triangle_material: Vec::new(),
         materials,
         file,
+        file_path,
     };
     let default_material = desc.materials.len() as u32;
     for model in &models {
@@ -122,26 +129,72 @@ fn load_obj(obj_path: &Path, file: SceneFile) -> Result<SceneDesc, Error> {
             desc.triangle_material.push(material);
         }
     }
-    let finite3 = |v: &[Vec3A]| v.iter().all(|p| p.is_finite());
-    let finite_uv = desc.uvs.as_ref().is_none_or(|u| u.iter().all(|t| t.is_finite()));
-    if !finite3(&desc.positions) || !desc.normals.as_deref().is_none_or(finite3) || !finite_uv {
-        return Err(non_finite_error(obj_path, &text));
-    }
     if desc.triangles.is_empty() {
         return Err(Error::at(obj_path, "no faces to render"));
     }
     Ok(desc)
 }
 
-/// Names the first `v`/`vn`/`vt` line with a NaN or infinite number.
-fn non_finite_error(obj_path: &Path, text: &str) -> Error {
+/// Checks the statements fastpt renders, so that bad data gets its line number: vertex data
+/// finite, faces of 3 or more vertices, every index naming an element defined before it.
+/// tobj would silently drop 2-vertex faces, ignore `vt`/`vn` indices into empty arrays and
+/// accept NaN; faces of more than 3 vertices it splits into a fan from the first vertex.
+fn check_obj(obj_path: &Path, text: &str) -> Result<(), Error> {
+    // Elements defined so far: `v`, `vt`, `vn`.
+    let mut counts = [0usize; 3];
     for (index, line) in text.lines().enumerate() {
+        let bad = |problem: String| Error::at_line(obj_path, index + 1, problem);
         let mut words = line.split_whitespace();
-        if let Some(kind @ ("v" | "vn" | "vt")) = words.next() {
-            if words.any(|w| w.parse::<f32>().is_ok_and(|v| !v.is_finite())) {
-                return Error::at_line(obj_path, index + 1, format!("non-finite number in `{kind}` data"));
+        let Some(kind) = words.next() else { continue };
+        let (slot, arities): (usize, &[usize]) = match kind {
+            "v" => (0, &[3, 4, 6]),
+            "vt" => (1, &[2, 3]),
+            "vn" => (2, &[3]),
+            "f" => {
+                let vertices: Vec<&str> = words.collect();
+                if vertices.len() < 3 {
+                    return Err(bad(format!("face with {} vertices (at least 3 needed)", vertices.len())));
+                }
+                for vertex in vertices {
+                    check_face_vertex(vertex, &counts).map_err(bad)?;
+                }
+                continue;
             }
+            _ => continue,
+        };
+        let numbers: Vec<f32> = words
+            .map(|w| w.parse::<f32>().map_err(|_| bad(format!("`{kind}`: `{w}` is not a number"))))
+            .collect::<Result<_, _>>()?;
+        if !arities.contains(&numbers.len()) {
+            return Err(bad(format!("`{kind}` with {} numbers (expects {arities:?})", numbers.len())));
+        }
+        // A fourth `v` number is w, which tobj divides the position by.
+        let values = match numbers[..] {
+            [x, y, z, w] if kind == "v" => [x / w, y / w, z / w].to_vec(),
+            _ => numbers,
+        };
+        if !values.iter().all(|v| v.is_finite()) {
+            return Err(bad(format!("non-finite number in `{kind}` data")));
+        }
+        counts[slot] += 1;
+    }
+    Ok(())
+}
+
+/// One `v`, `v/vt`, `v//vn` or `v/vt/vn` of a face: 1-based, or negative counting back.
+fn check_face_vertex(vertex: &str, counts: &[usize; 3]) -> Result<(), String> {
+    let parts: Vec<&str> = vertex.split('/').collect();
+    if parts.len() > 3 || parts[0].is_empty() {
+        return Err(format!("`{vertex}` is not a face vertex (v, v/vt, v//vn or v/vt/vn)"));
+    }
+    for ((part, name), &count) in parts.iter().zip(["v", "vt", "vn"]).zip(counts) {
+        if part.is_empty() {
+            continue;
+        }
+        let i: i64 = part.parse().map_err(|_| format!("`{part}` is not a `{name}` index"))?;
+        if i == 0 || i.unsigned_abs() > count as u64 {
+            return Err(format!("`{name}` index {i} out of range: {count} `{name}` defined before this face"));
         }
     }
-    Error::at(obj_path, "non-finite vertex data")
+    Ok(())
 }
