@@ -79,18 +79,21 @@ fn a_good_render_writes_the_image_and_one_summary_line() {
     assert_eq!((image.width(), image.height()), (16, 8));
 }
 
+/// The render settings `flags` resolve to for `scene`, whose sidecar `s.toml` is `toml`.
+fn settings(scene: &std::path::Path, toml: &str, flags: &[&str]) -> fastpt::integrator::RenderSettings {
+    use clap::Parser;
+    std::fs::write(scene.with_file_name("s.toml"), toml).unwrap();
+    let argv = [&["fastpt", scene.to_str().unwrap()], flags].concat();
+    let options = fastpt::cli::Cli::try_parse_from(argv).unwrap().render;
+    fastpt::cli::prepare(&options, &fastpt::scene::load(scene).unwrap()).unwrap().settings
+}
+
 #[test]
 fn the_sampler_comes_from_the_flag_then_the_scene_file() {
-    use clap::Parser;
     use fastpt::sampler::Sampler;
     let dir = temp_dir("cli-sampler");
     let scene = write_scene(&dir, TRIANGLE, None);
-    let sampler = |toml: &str, flags: &[&str]| {
-        std::fs::write(dir.join("s.toml"), toml).unwrap();
-        let argv = [&["fastpt", scene.to_str().unwrap()], flags].concat();
-        let options = fastpt::cli::Cli::try_parse_from(argv).unwrap().render;
-        fastpt::cli::prepare(&options, &fastpt::scene::load(&scene).unwrap()).unwrap().settings.sampler
-    };
+    let sampler = |toml: &str, flags: &[&str]| settings(&scene, toml, flags).sampler;
     assert_eq!(sampler("", &[]), Sampler::Independent);
     assert_eq!(sampler("[render]\nsampler = \"sobol\"\n", &[]), Sampler::Sobol);
     assert_eq!(sampler("[render]\nsampler = \"sobol\"\n", &["--sampler", "independent"]), Sampler::Independent);
@@ -101,15 +104,11 @@ fn the_sampler_comes_from_the_flag_then_the_scene_file() {
 
 #[test]
 fn a_quality_preset_fills_in_only_what_flags_and_the_scene_file_leave_open() {
-    use clap::Parser;
     use fastpt::preset::Quality;
     let dir = temp_dir("cli-quality");
     let scene = write_scene(&dir, TRIANGLE, None);
     let settings = |toml: &str, flags: &[&str]| {
-        std::fs::write(dir.join("s.toml"), toml).unwrap();
-        let argv = [&["fastpt", scene.to_str().unwrap()], flags].concat();
-        let options = fastpt::cli::Cli::try_parse_from(argv).unwrap().render;
-        let s = fastpt::cli::prepare(&options, &fastpt::scene::load(&scene).unwrap()).unwrap().settings;
+        let s = settings(&scene, toml, flags);
         (s.spp, s.sampler, s.rr_depth)
     };
     for quality in [Quality::Preview, Quality::Balanced, Quality::Final] {
