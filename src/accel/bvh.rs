@@ -211,10 +211,13 @@ impl NodeRay {
         // A zero component's reciprocal is a huge finite value rather than ±inf, so no slab
         // computes 0·inf = NaN; unlike obvhs we never shrink genuine small reciprocals.
         let inv = |d: f32| if d.abs() < 1e-30 { 1e30f32.copysign(d) } else { 1.0 / d };
+        let inv_dir = Vec3A::new(inv(ray.dir.x), inv(ray.dir.y), inv(ray.dir.z));
         let mut r = NodeRay {
             org: ray.org,
-            dir_neg: [ray.dir.x < 0.0, ray.dir.y < 0.0, ray.dir.z < 0.0],
-            inv_dir: Vec3A::new(inv(ray.dir.x), inv(ray.dir.y), inv(ray.dir.z)),
+            // From the reciprocal's sign, not `dir < 0`: a -0.0 component has a negative
+            // reciprocal, and swapping the slab ends by the other sign culled every box.
+            dir_neg: [inv_dir.x < 0.0, inv_dir.y < 0.0, inv_dir.z < 0.0],
+            inv_dir,
             tmin: ray.tmin,
             tmax: ray.tmax,
             tmax_node: 0.0,
