@@ -60,6 +60,8 @@ pub fn occluded_all(backend: &dyn Backend, rays: &[Ray]) -> Vec<bool> {
 }
 
 /// Shadow-ray-like segments: the incoherent rays, cut to 0.5× the distance to what they hit.
+/// Every one is free, the slowest case of an any-hit query (it searches the whole segment), so
+/// they time occlusion but cannot check it; tests/backend_equivalence.rs builds its own mix.
 pub fn shadow_segments(rays: &[Ray], hits: &[Hit]) -> Vec<Ray> {
     rays.iter().zip(hits).map(|(r, h)| Ray { tmax: if h.is_hit() { 0.5 * h.t } else { 1e30 }, ..*r }).collect()
 }

@@ -73,7 +73,11 @@ pub enum Quality {
 pub trait Backend: Send + Sync {
     /// Closest hit for every ray; `hits[i]` becomes `Hit::MISS` where `rays[i]` hits nothing.
     fn intersect(&self, rays: &[Ray], hits: &mut [Hit], coherence: Coherence);
-    /// `occluded[i]` is whether anything lies on `rays[i]` strictly inside `(tmin, tmax)`.
+    /// `occluded[i]` is whether anything lies on `rays[i]` strictly inside `(tmin, tmax)`, to
+    /// rounding: a segment ending within a few ulp of a surface (of its t, or for a short ray of
+    /// the origin's coordinates over |dir|, over |cos θ|) may go either way, even at `tmax`
+    /// equal to the t that `intersect` reports, as both backends test a scaled t against
+    /// tmax·det. Shadow rays therefore end well short of the point they aim at.
     fn occluded(&self, rays: &[Ray], occluded: &mut [bool]);
     /// One line for `--version --verbose` and the bench report.
     fn describe(&self) -> String;
