@@ -72,8 +72,8 @@ pub struct Options {
     /// or the --quality preset's; 4096 with --target-error; unbounded with --time alone].
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     pub spp: Option<u32>,
-    /// A preset for the settings that no flag and no scene-file key sets: sampler, spp and
-    /// rr-depth (the README's "Presets" table gives each one's measured time and error).
+    /// A preset for the settings that no flag and no scene-file key sets: sampler and spp (the
+    /// README's "Presets" table gives each one's measured time and error).
     #[arg(long, value_enum)]
     pub quality: Option<crate::preset::Quality>,
     /// Denoise the image with Intel Open Image Denoise (OIDN), guided by albedo and normal:
@@ -109,7 +109,7 @@ pub struct Options {
     /// Scattering vertices per path, each with a light sample: 0 = emitted only, 1 = direct [default: 8].
     #[arg(long)]
     pub max_depth: Option<u32>,
-    /// First vertex at which Russian roulette may end a path [default: 3, or the preset's].
+    /// First vertex at which Russian roulette may end a path [default: 3].
     #[arg(long)]
     pub rr_depth: Option<u32>,
     /// How light sampling picks a light [default: power].
@@ -295,7 +295,7 @@ pub fn prepare(options: &Options, desc: &SceneDesc) -> Result<Job, Error> {
     let mut settings = RenderSettings {
         spp: options.spp.or(render.spp).unwrap_or(default_spp),
         max_depth: options.max_depth.or(render.max_depth).unwrap_or(8),
-        rr_depth: options.rr_depth.or(render.rr_depth).or(preset.map(|p| p.rr_depth)).unwrap_or(3),
+        rr_depth: options.rr_depth.or(render.rr_depth).unwrap_or(3),
         seed: options.seed.or(render.seed).unwrap_or(0),
         strategy: options.strategy,
         sampler: options.sampler.or(render.sampler).or(preset.map(|p| p.sampler)).unwrap_or_default(),

@@ -2,7 +2,8 @@
 //! fills in the settings that neither a flag nor the scene file sets; the values are the most
 //! efficient ones `fastpt converge` measured at each error level on the three test scenes
 //! (README, "Presets"), among unbiased settings only: `--max-depth 3` was more efficient at 16
-//! spp but is biased, so presets leave the depth alone.
+//! spp but is biased, so presets leave the depth alone; roulette from the first bounce
+//! (`--rr-depth 1`) won at no level on a quiet machine, so they leave that alone too.
 
 use crate::sampler::Sampler;
 use serde::Deserialize;
@@ -23,16 +24,14 @@ pub enum Quality {
 pub struct Preset {
     pub spp: u32,
     pub sampler: Sampler,
-    pub rr_depth: u32,
 }
 
 impl Quality {
     pub fn preset(self) -> Preset {
         match self {
-            // At 16 spp, roulette from the first bounce saves more time than the variance it adds.
-            Quality::Preview => Preset { spp: 16, sampler: Sampler::Sobol, rr_depth: 1 },
-            Quality::Balanced => Preset { spp: 256, sampler: Sampler::Sobol, rr_depth: 3 },
-            Quality::Final => Preset { spp: 1024, sampler: Sampler::Sobol, rr_depth: 3 },
+            Quality::Preview => Preset { spp: 16, sampler: Sampler::Sobol },
+            Quality::Balanced => Preset { spp: 256, sampler: Sampler::Sobol },
+            Quality::Final => Preset { spp: 1024, sampler: Sampler::Sobol },
         }
     }
 }

@@ -114,9 +114,9 @@ fn a_quality_preset_fills_in_only_what_flags_and_the_scene_file_leave_open() {
     for quality in [Quality::Preview, Quality::Balanced, Quality::Final] {
         let name = clap::ValueEnum::to_possible_value(&quality).unwrap().get_name().to_string();
         let p = quality.preset();
-        assert_eq!(settings("", &["--quality", &name]), (p.spp, p.sampler, p.rr_depth), "{name}");
-        assert_eq!(settings(&format!("[render]\nquality = \"{name}\"\n"), &[]), (p.spp, p.sampler, p.rr_depth), "{name} in the scene file");
-        assert_eq!(settings("[render]\nspp = 3\n", &["--quality", &name, "--rr-depth", "7"]), (3, p.sampler, 7), "{name} under explicit settings");
+        assert_eq!(settings("", &["--quality", &name]), (p.spp, p.sampler, 3), "{name}");
+        assert_eq!(settings(&format!("[render]\nquality = \"{name}\"\n"), &[]), (p.spp, p.sampler, 3), "{name} in the scene file");
+        assert_eq!(settings("[render]\nspp = 3\n", &["--quality", &name, "--sampler", "independent"]), (3, fastpt::sampler::Sampler::Independent, 3), "{name} under explicit settings");
     }
     assert_ne!(Quality::Preview.preset().spp, Quality::Final.preset().spp);
     let out = dir.join("out.exr");
