@@ -11,7 +11,7 @@ use serde::Deserialize;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Quality {
-    /// A quick look: 16 spp, relMSE about 2e-2 on the Cornell box.
+    /// A quick look: 16 spp, relMSE about 1.5e-2 on the Cornell box.
     Preview,
     /// 256 spp, about 7e-4.
     Balanced,
