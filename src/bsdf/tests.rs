@@ -594,3 +594,47 @@ fn bsdfs_that_skip_the_lobe_sample_ignore_it() {
     }
     assert!(skipping >= 3, "the set covers Lambertian, mirror and single-lobe Phong");
 }
+
+/// Phong's `eval` against the textbook formula evaluated independently in f64, at every angle
+/// of `ANGLES` (not only at normal incidence), for rough to sharp lobes:
+/// f·cos θᵢ = (kd/π + ks·(n+2)/(2π)·max(0, wi·r)ⁿ)·cos θᵢ with r = (−wo.x, −wo.y, wo.z).
+/// The tolerance is f32 rounding: eval works in f32 and raises a cosine to the n-th power, which
+/// multiplies its relative error by n, so it is 1e-5 relative plus n·1e-6 for the lobe.
+#[test]
+fn phong_eval_matches_an_independent_formula_at_oblique_angles() {
+    let mut rng = Pcg32::new(21);
+    let (kd, ks) = (Vec3A::new(0.3, 0.2, 0.1), Vec3A::new(0.5, 0.6, 0.7));
+    let mut checked = 0;
+    for exponent in [1.0f32, 10.0, 100.0, 1000.0] {
+        let bsdf = Bsdf::phong(kd, ks, exponent);
+        for &theta in &ANGLES {
+            let (s, c) = theta.to_radians().sin_cos();
+            let wo = Vec3A::new(s, 0.0, c);
+            let r = DVec3::new(-(s as f64), 0.0, c as f64);
+            for k in 0..2_000 {
+                // Half the directions near the mirror direction, where a sharp lobe lives.
+                let wi = if k % 2 == 0 {
+                    crate::sampling::square_to_uniform_sphere([rng.next_f32(), rng.next_f32()])
+                } else {
+                    let jitter = Vec3A::new(rng.next_f32() - 0.5, rng.next_f32() - 0.5, rng.next_f32() - 0.5) * (2.0 / exponent.sqrt());
+                    (Vec3A::new(-s, 0.0, c) + jitter).normalize()
+                };
+                if wi.z <= 1e-3 {
+                    continue;
+                }
+                let wi64 = wi.as_dvec3();
+                let lobe = wi64.dot(r).max(0.0).powf(exponent as f64);
+                let n = exponent as f64;
+                let expected = (kd.as_dvec3() / std::f64::consts::PI + ks.as_dvec3() * ((n + 2.0) / (2.0 * std::f64::consts::PI) * lobe)) * wi64.z;
+                let got = bsdf.eval(wo, wi).as_dvec3();
+                let tolerance = expected * (1e-5 + n * 1e-6) + DVec3::splat(1e-7);
+                assert!(
+                    (got - expected).abs().cmple(tolerance).all(),
+                    "n {exponent}, θo {theta}°, wi {wi}: eval {got}, expected {expected}"
+                );
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 20_000, "only {checked} directions checked");
+}
