@@ -186,6 +186,33 @@ fn reflecting_bsdfs() -> Vec<Bsdf> {
     ]
 }
 
+/// f·|cos θᵢ| and the sampling density of the smooth lobes, from the textbook formulas in f64
+/// (independent of `eval` and `pdf`): Lambertian kd/π; normalized Phong ks·(n+2)/(2π)·cosⁿα
+/// sampled with density (n+1)/(2π)·cosⁿα about the mirror direction; each lobe chosen in
+/// proportion to its albedo's channel sum. Two-sided: the mirror direction and |cos| serve
+/// both sides.
+fn textbook_value_and_pdf(bsdf: &Bsdf, wo: Vec3A, wi: Vec3A) -> (DVec3, f64) {
+    use std::f64::consts::PI;
+    let (wo, wi) = (wo.as_dvec3(), wi.as_dvec3());
+    if wo.z * wi.z <= 0.0 {
+        return (DVec3::ZERO, 0.0);
+    }
+    let cos = wi.z.abs();
+    let lobe = |n: f64| wi.dot(DVec3::new(-wo.x, -wo.y, wo.z)).max(0.0).powf(n);
+    let share = |a: Vec3A, b: Vec3A| b.element_sum() as f64 / (a.element_sum() + b.element_sum()) as f64;
+    match *bsdf {
+        Bsdf::Lambertian { albedo } => (albedo.as_dvec3() / PI * cos, cos / PI),
+        Bsdf::DiffuseMirror { kd, ks, .. } => (kd.as_dvec3() / PI * cos, (1.0 - share(kd, ks)) * cos / PI),
+        Bsdf::Phong { kd, ks, exponent, .. } => {
+            let n = exponent as f64;
+            let value = (kd.as_dvec3() / PI + ks.as_dvec3() * ((n + 2.0) / (2.0 * PI) * lobe(n))) * cos;
+            let p = share(kd, ks);
+            (value, (1.0 - p) * cos / PI + p * (n + 1.0) / (2.0 * PI) * lobe(n))
+        }
+        Bsdf::Mirror { .. } | Bsdf::Dielectric { .. } => (DVec3::ZERO, 0.0),
+    }
+}
+
 #[test]
 fn samples_agree_with_eval_and_pdf() {
     let mut rng = Pcg32::new(11);
@@ -194,7 +221,9 @@ fn samples_agree_with_eval_and_pdf() {
         for _ in 0..20_000 {
             let wo = crate::sampling::square_to_uniform_sphere(rng.next_2d());
             let Some(s) = bsdf.sample(wo, rng.next_f32(), rng.next_2d()) else { continue };
+            // The textbook's answer, and eval's and pdf's, must all be the sample's.
             let (value, pdf) = (bsdf.eval(wo, s.wi), bsdf.pdf(wo, s.wi));
+            let (textbook_value, textbook_pdf) = textbook_value_and_pdf(&bsdf, wo, s.wi);
             if s.pdf.is_delta() {
                 assert!(s.lobes.contains(Lobes::SPECULAR), "{bsdf:?}: {s:?}");
                 continue;
@@ -203,6 +232,15 @@ fn samples_agree_with_eval_and_pdf() {
             assert!(wo.z * s.wi.z > 0.0, "{bsdf:?}: smooth lobes reflect into wo's side, {wo} → {s:?}");
             assert!((s.value - value).abs().max_element() <= 1e-6 * value.max_element(), "{bsdf:?} at {wo}: {s:?} vs eval {value}");
             assert!((s.pdf.value() - pdf).abs() <= 1e-6 * pdf, "{bsdf:?} at {wo}: {s:?} vs pdf {pdf}");
+            // f32 against f64: a cosine raised to the n-th power carries n times its rounding.
+            let n = if let Bsdf::Phong { exponent, .. } = bsdf { exponent as f64 } else { 0.0 };
+            let tolerance = 1e-5 + n * 1e-6;
+            let close = |a: f64, b: f64| (a - b).abs() <= tolerance * b.abs() + 1e-9;
+            assert!(
+                (0..3).all(|c| close(s.value[c] as f64, textbook_value[c])),
+                "{bsdf:?} at {wo}: {s:?} vs the textbook's {textbook_value}"
+            );
+            assert!(close(s.pdf.value() as f64, textbook_pdf), "{bsdf:?} at {wo}: {s:?} vs the textbook's pdf {textbook_pdf}");
             checked += 1;
         }
     }
