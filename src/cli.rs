@@ -326,14 +326,6 @@ pub fn prepare(options: &Options, desc: &SceneDesc) -> Result<Job, Error> {
         crate::denoise::available()?;
     }
     settings.features = aovs.iter().any(|a| a.is_feature()) || denoise.is_some();
-    if let (Some(quality), Some(time)) = (denoise, settings.time.as_mut()) {
-        let megapixels = options.width.or(render.width).unwrap_or(512) as f64 * options.height.or(render.height).unwrap_or(512) as f64 / 1e6;
-        let left = *time - crate::denoise::estimated_seconds(quality, megapixels);
-        if left <= 0.0 {
-            return Err(Error::msg(format!("time ({time} s) does not cover denoising ({:.2} s estimated)", *time - left)));
-        }
-        *time = left;
-    }
     let light_select = options.light_select.or(render.light_select).unwrap_or_default();
     let extra = ExtraLights {
         point_lights: [&file.point_light[..], &options.point_light[..]].concat(),
@@ -346,6 +338,13 @@ pub fn prepare(options: &Options, desc: &SceneDesc) -> Result<Job, Error> {
     if width as u64 * height as u64 > MAX_PIXELS {
         let source = source_of(options.width.is_some() || options.height.is_some(), "--width, --height", desc);
         return Err(Error::msg(format!("{source}: {width}x{height} is more than the limit of {MAX_PIXELS} (2^25) pixels")));
+    }
+    if let (Some(quality), Some(time)) = (denoise, settings.time.as_mut()) {
+        let left = *time - crate::denoise::estimated_seconds(quality, width as f64 * height as f64 / 1e6);
+        if left <= 0.0 {
+            return Err(Error::msg(format!("time ({time} s) does not cover denoising ({:.2} s estimated)", *time - left)));
+        }
+        *time = left;
     }
     let scene = Scene::compile(desc, &extra, light_select);
     if scene.triangles.is_empty() {

@@ -3,7 +3,7 @@
 //! false-colour map of the per-pixel error.
 
 use crate::error::Error;
-use crate::film::{self, Format};
+use crate::film::{self, describe_layer, read_layer, Format};
 use crate::plot::{self, FONT};
 use glam::Vec3A;
 use plotters::prelude::*;
@@ -183,88 +183,6 @@ fn colour_scale_max(errors: &[f64]) -> f64 {
     let index = finite.len() - 1 - trimmed_count(finite.len());
     let (_, &mut max, _) = finite.select_nth_unstable_by(index, f64::total_cmp);
     if max > 0.0 { max } else { 1.0 }
-}
-
-/// One layer of an EXR: the channels that `compare` measures, each row-major with row 0 at
-/// the top.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Layer {
-    pub width: usize,
-    pub height: usize,
-    /// Channel names without the layer prefix: R, G, B; X, Y, Z; or what the layer has.
-    pub names: Vec<String>,
-    pub channels: Vec<Vec<f32>>,
-}
-
-impl Layer {
-    /// The channels as `compare_channels` and `pixel_errors` take them.
-    pub fn slices(&self) -> Vec<&[f32]> {
-        self.channels.iter().map(Vec::as_slice).collect()
-    }
-}
-
-fn describe_layer(name: &str) -> String {
-    if name.is_empty() { "main layer".into() } else { format!("layer `{name}`") }
-}
-
-/// Reads layer `name` of the EXR at `path`; "" is the main layer. A channel's layer is its
-/// full name (the part's layer name, if any, a dot, and the channel's name) up to the last
-/// dot; a name without a dot is in the main layer. Of a layer's channels, R, G, B are read if
-/// it has them, else X, Y, Z, else all of them in name order (so `spp.Y` or `depth.Z` are one
-/// channel, and alpha is left out).
-pub fn read_layer(path: &Path, name: &str) -> Result<Layer, Error> {
-    use exr::prelude::{read, FlatSamples, ReadChannels as _, ReadLayers as _, Vec2};
-    let image = read()
-        .no_deep_data()
-        .largest_resolution_level()
-        .all_channels()
-        .all_layers()
-        .all_attributes()
-        .from_file(path)
-        .map_err(|e| Error::at(path, format!("cannot read EXR: {e}")))?;
-    let mut layers: Vec<String> = Vec::new();
-    let mut found: Vec<(String, Vec2<usize>, &FlatSamples)> = Vec::new();
-    for part in &image.layer_data {
-        for channel in &part.channel_data.list {
-            let full = match &part.attributes.layer_name {
-                Some(layer) => format!("{layer}.{}", channel.name),
-                None => channel.name.to_string(),
-            };
-            let (layer, short) = full.rsplit_once('.').unwrap_or(("", &full));
-            if layer == name && !found.iter().any(|(n, ..)| n == short) {
-                found.push((short.to_string(), part.size, &channel.sample_data));
-            }
-            if !layers.iter().any(|l| l == layer) {
-                layers.push(layer.to_string());
-            }
-        }
-    }
-    if found.is_empty() {
-        let mut layers: Vec<&str> = layers.iter().map(|l| if l.is_empty() { "main" } else { l }).collect();
-        layers.sort_unstable();
-        return Err(Error::at(path, format!("has no {} (its layers: {})", describe_layer(name), layers.join(", "))));
-    }
-    let has_all = |set: [&str; 3]| set.iter().all(|c| found.iter().any(|(n, ..)| n == c));
-    let names: Vec<String> = match [["R", "G", "B"], ["X", "Y", "Z"]].into_iter().find(|&set| has_all(set)) {
-        Some(set) => set.map(String::from).to_vec(),
-        None => {
-            let mut all: Vec<String> = found.iter().map(|(n, ..)| n.clone()).collect();
-            all.sort_unstable();
-            all
-        }
-    };
-    let mut size = None;
-    let mut channels = Vec::with_capacity(names.len());
-    for channel in &names {
-        let (_, channel_size, samples) = found.iter().find(|(n, ..)| n == channel).expect("a found channel");
-        let size = *size.get_or_insert(*channel_size);
-        if *channel_size != size || samples.len() != size.area() {
-            return Err(Error::at(path, format!("{}: channel {channel} is not one sample per pixel of the layer", describe_layer(name))));
-        }
-        channels.push(samples.values_as_f32().collect());
-    }
-    let size = size.expect("at least one channel");
-    Ok(Layer { width: size.width(), height: size.height(), names, channels })
 }
 
 /// The metrics as an aligned table, one row per channel and a last row `all`.

@@ -239,8 +239,7 @@ fn mean_spp(film: &Film) -> f64 {
 fn measure(variant: &Variant, budgets: &Budgets, reference: &[Vec3A]) -> Result<Vec<Row>, Error> {
     let job = &variant.job;
     let backend = build_backend(&variant.options, job)?;
-    let (w, h) = (job.camera.width, job.camera.height);
-    let mut film = if job.settings.features { Accumulator::with_features(w, h) } else { Accumulator::new(w, h) };
+    let mut film = Accumulator::with_features(job.camera.width, job.camera.height, job.settings.features);
     let mut seconds = 0.0;
     let list: Vec<f64> = match budgets {
         Budgets::Spp(list) => list.iter().map(|&n| n as f64).collect(),
@@ -292,7 +291,7 @@ fn reference_path(csv: &Path) -> PathBuf {
 
 /// The reference's main RGB layer, checked against the render's size.
 fn read_reference(path: &Path, (width, height): (u32, u32)) -> Result<Vec<Vec3A>, Error> {
-    let layer = compare::read_layer(path, "")?;
+    let layer = crate::film::read_layer(path, "")?;
     if layer.names != ["R", "G", "B"] {
         return Err(Error::at(path, format!("the main layer has channels {}, not R, G, B", layer.names.join(", "))));
     }

@@ -165,9 +165,10 @@ impl Accumulator {
         Accumulator { width, height, pixels: vec![PixelSums::default(); width as usize * height as usize], features: None }
     }
 
-    /// An empty film that also sums features.
-    pub fn with_features(width: u32, height: u32) -> Accumulator {
-        Accumulator { features: Some(vec![FeatureSums::default(); width as usize * height as usize]), ..Accumulator::new(width, height) }
+    /// An empty film that also sums features if `features` (`RenderSettings::features`).
+    pub fn with_features(width: u32, height: u32, features: bool) -> Accumulator {
+        let sums = features.then(|| vec![FeatureSums::default(); width as usize * height as usize]);
+        Accumulator { features: sums, ..Accumulator::new(width, height) }
     }
 
     /// The image so far: per pixel the mean of `estimator`'s samples, its squared standard
@@ -367,33 +368,96 @@ fn write_png(film: &Film, path: &Path, exposure: f32) -> Result<(), String> {
         .map_err(|e| e.to_string())
 }
 
-/// Named channels, each row-major.
-pub type Channels = Vec<(String, Vec<f32>)>;
-
-/// Reads the channels of an EXR's first layer by name.
-pub fn read_exr_channels(path: &Path) -> Result<(u32, u32, Channels), Error> {
-    use exr::prelude::*;
-    let image = read().no_deep_data().largest_resolution_level().all_channels().first_valid_layer().all_attributes().from_file(path)
-        .map_err(|e| crate::error::Error::at(path, format!("cannot read EXR: {e}")))?;
-    let size = image.layer_data.size;
-    let channels = image.layer_data.channel_data.list.iter().map(|c| (c.name.to_string(), c.sample_data.values_as_f32().collect())).collect();
-    Ok((size.width() as u32, size.height() as u32, channels))
+/// One layer of an EXR: the channels `compare` measures and tests read, each row-major with
+/// row 0 at the top.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Layer {
+    pub width: usize,
+    pub height: usize,
+    /// Channel names without the layer prefix: R, G, B; X, Y, Z; or what the layer has.
+    pub names: Vec<String>,
+    pub channels: Vec<Vec<f32>>,
 }
 
-/// Reads an EXR's RGB channels, or the `prefix` layer's (`"stderr."`), as written by `write`.
-pub fn read_exr_rgb(path: &Path, prefix: &str) -> Result<(u32, u32, Vec<Vec3A>), Error> {
-    let (w, h, channels) = read_exr_channels(path)?;
-    let plane = |c: &str| {
-        let name = format!("{prefix}{c}");
-        channels.iter().find(|(n, _)| *n == name).map(|(_, v)| v).ok_or_else(|| Error::at(path, format!("no channel `{name}`")))
+impl Layer {
+    /// The channels as `compare::compare_channels` and `compare::pixel_errors` take them.
+    pub fn slices(&self) -> Vec<&[f32]> {
+        self.channels.iter().map(Vec::as_slice).collect()
+    }
+}
+
+pub(crate) fn describe_layer(name: &str) -> String {
+    if name.is_empty() { "main layer".into() } else { format!("layer `{name}`") }
+}
+
+/// Reads layer `name` of the EXR at `path`; "" is the main layer. A channel's layer is its
+/// full name (the part's layer name, if any, a dot, and the channel's name) up to the last
+/// dot; a name without a dot is in the main layer. Of a layer's channels, R, G, B are read if
+/// it has them, else X, Y, Z, else all of them in name order (so `spp.Y` or `depth.Z` are one
+/// channel, and alpha is left out).
+pub fn read_layer(path: &Path, name: &str) -> Result<Layer, Error> {
+    use exr::prelude::{read, FlatSamples, ReadChannels as _, ReadLayers as _, Vec2};
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .all_layers()
+        .all_attributes()
+        .from_file(path)
+        .map_err(|e| Error::at(path, format!("cannot read EXR: {e}")))?;
+    let mut layers: Vec<String> = Vec::new();
+    let mut found: Vec<(String, Vec2<usize>, &FlatSamples)> = Vec::new();
+    for part in &image.layer_data {
+        for channel in &part.channel_data.list {
+            let full = match &part.attributes.layer_name {
+                Some(layer) => format!("{layer}.{}", channel.name),
+                None => channel.name.to_string(),
+            };
+            let (layer, short) = full.rsplit_once('.').unwrap_or(("", &full));
+            if layer == name && !found.iter().any(|(n, ..)| n == short) {
+                found.push((short.to_string(), part.size, &channel.sample_data));
+            }
+            if !layers.iter().any(|l| l == layer) {
+                layers.push(layer.to_string());
+            }
+        }
+    }
+    if found.is_empty() {
+        let mut layers: Vec<&str> = layers.iter().map(|l| if l.is_empty() { "main" } else { l }).collect();
+        layers.sort_unstable();
+        return Err(Error::at(path, format!("has no {} (its layers: {})", describe_layer(name), layers.join(", "))));
+    }
+    let has_all = |set: [&str; 3]| set.iter().all(|c| found.iter().any(|(n, ..)| n == c));
+    let names: Vec<String> = match [["R", "G", "B"], ["X", "Y", "Z"]].into_iter().find(|&set| has_all(set)) {
+        Some(set) => set.map(String::from).to_vec(),
+        None => {
+            let mut all: Vec<String> = found.iter().map(|(n, ..)| n.clone()).collect();
+            all.sort_unstable();
+            all
+        }
     };
-    let (r, g, b) = (plane("R")?, plane("G")?, plane("B")?);
-    Ok((w, h, (0..r.len()).map(|i| Vec3A::new(r[i], g[i], b[i])).collect()))
+    let mut size = None;
+    let mut channels = Vec::with_capacity(names.len());
+    for channel in &names {
+        let (_, channel_size, samples) = found.iter().find(|(n, ..)| n == channel).expect("a found channel");
+        let size = *size.get_or_insert(*channel_size);
+        if *channel_size != size || samples.len() != size.area() {
+            return Err(Error::at(path, format!("{}: channel {channel} is not one sample per pixel of the layer", describe_layer(name))));
+        }
+        channels.push(samples.values_as_f32().collect());
+    }
+    let size = size.expect("at least one channel");
+    Ok(Layer { width: size.width(), height: size.height(), names, channels })
 }
 
-/// Reads an EXR's RGB channels as written by `write` (for tests and comparisons).
-pub fn read_exr(path: &Path) -> Result<(u32, u32, Vec<Vec3A>), Error> {
-    read_exr_rgb(path, "")
+/// Reads layer `layer` of an EXR ("" for the main one) as RGB pixels, as written by `write`.
+pub fn read_exr_rgb(path: &Path, layer: &str) -> Result<(u32, u32, Vec<Vec3A>), Error> {
+    let l = read_layer(path, layer)?;
+    if l.names != ["R", "G", "B"] {
+        return Err(Error::at(path, format!("{} is not RGB (its channels: {})", describe_layer(layer), l.names.join(", "))));
+    }
+    let [r, g, b] = [&l.channels[0], &l.channels[1], &l.channels[2]];
+    Ok((l.width as u32, l.height as u32, (0..r.len()).map(|i| Vec3A::new(r[i], g[i], b[i])).collect()))
 }
 
 #[cfg(test)]
@@ -412,18 +476,23 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("a.exr");
         write(&film(), &path, 0.0, &[Aov::Variance, Aov::Spp]).unwrap();
-        let (w, h, pixels) = read_exr(&path).unwrap();
+        let (w, h, pixels) = read_exr_rgb(&path, "").unwrap();
         assert_eq!((w, h), (2, 2));
         assert_eq!(pixels, film().mean);
-        let (_, _, stderr) = read_exr_rgb(&path, "stderr.").unwrap();
+        let (_, _, stderr) = read_exr_rgb(&path, "stderr").unwrap();
         assert_eq!(stderr[0], Vec3A::new(0.1, 0.2, 0.0));
         assert_eq!(stderr[3], Vec3A::ONE);
-        let (_, _, channels) = read_exr_channels(&path).unwrap();
-        let names: Vec<&str> = channels.iter().map(|(n, _)| n.as_str()).collect();
-        assert_eq!(names, ["B", "G", "R", "spp.Y", "stderr.B", "stderr.G", "stderr.R"]);
-        assert_eq!(channels[3].1, [1.0, 2.0, 3.0, 4000.0]);
+        let spp = read_layer(&path, "spp").unwrap();
+        assert_eq!((spp.names, spp.channels), (vec!["Y".to_string()], vec![vec![1.0, 2.0, 3.0, 4000.0]]));
+        // Every channel in the file, by name: exactly these.
+        let names = |path: &Path| -> Vec<String> {
+            use exr::prelude::*;
+            let image = read().no_deep_data().largest_resolution_level().all_channels().first_valid_layer().all_attributes().from_file(path).unwrap();
+            image.layer_data.channel_data.list.iter().map(|c| c.name.to_string()).collect()
+        };
+        assert_eq!(names(&path), ["B", "G", "R", "spp.Y", "stderr.B", "stderr.G", "stderr.R"]);
         write(&film(), &path, 0.0, &[]).unwrap();
-        assert_eq!(read_exr_channels(&path).unwrap().2.len(), 3, "no layers asked, none written");
+        assert_eq!(names(&path), ["B", "G", "R"], "no layers asked, none written");
         let png = dir.join("a.png");
         write(&film(), &png, 0.0, &[]).unwrap();
         let img = image::open(&png).unwrap().to_rgb8();

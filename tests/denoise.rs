@@ -29,7 +29,7 @@ fn denoising_lowers_the_error_and_keeps_the_render_as_the_noisy_layer() {
     let plain = run("plain.exr", &[]);
     let denoised = run("denoised.exr", &["--denoise", "--denoise-quality", "balanced"]);
     let (_, _, noisy) = read_exr_rgb(&plain, "").unwrap();
-    let (_, _, kept) = read_exr_rgb(&denoised, "noisy.").unwrap();
+    let (_, _, kept) = read_exr_rgb(&denoised, "noisy").unwrap();
     let (_, _, clean) = read_exr_rgb(&denoised, "").unwrap();
     assert!(noisy == kept, "the noisy layer is not the render");
     let r = reference("cornell-box-128.exr").mean;

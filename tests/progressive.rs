@@ -4,7 +4,7 @@
 mod common;
 
 use common::{render_bvh, scene_path, temp_dir};
-use fastpt::film::read_exr_channels;
+use fastpt::film::read_layer;
 use std::process::Command;
 
 fn fastpt(args: &[&str]) -> String {
@@ -21,8 +21,7 @@ fn a_time_budget_gives_the_bits_of_that_spp() {
     let size = ["--width", "48", "--height", "32", "--quiet"];
     let line = fastpt(&[&[scene.to_str().unwrap(), "--time", "0.5", "-o", timed.to_str().unwrap()], &size[..]].concat());
     // The count reached is read from the image, whatever the machine's speed.
-    let (_, _, channels) = read_exr_channels(&timed).unwrap();
-    let spp = &channels.iter().find(|(name, _)| name == "spp.Y").expect("an spp layer").1;
+    let spp = &read_layer(&timed, "spp").expect("an spp layer").channels[0];
     let reached = spp[0];
     assert!(spp.iter().all(|&n| n == reached), "every pixel has the same spp under --time alone");
     assert!(reached >= 2.0, "0.5 s reaches more than one sample here: {line}");

@@ -137,7 +137,7 @@ pub fn render(
     settings: &RenderSettings,
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<(Film, RenderStats), crate::error::Error> {
-    let film = if settings.features { Accumulator::with_features(camera.width, camera.height) } else { Accumulator::new(camera.width, camera.height) };
+    let film = Accumulator::with_features(camera.width, camera.height, settings.features);
     let (film, stats) = render_observed(scene, camera, backend, settings, film, progress, &mut |_, _| ControlFlow::Continue(()))?;
     Ok((film.film(settings.estimator()), stats))
 }
@@ -344,10 +344,10 @@ fn next_pass(
 ///   alone smears an edge's variance onto its flat neighbours; own alone starves caustics);
 /// * `r/√c` is clamped to within `ALLOCATION_RANGE` times its image mean, so a wrong estimate
 ///   costs a pixel at most that factor of the error uniform sampling would give it.
-/// Measured on `cornell-glass` at equal time, without the clamp this allocation had 1.6× the
-/// relMSE of uniform sampling; with it, 1.15× (see docs/TRADEOFF.md).
+/// Measured on `cornell-glass` at equal time, the clamp brought this allocation's relMSE from
+/// 1.6× to 1.15× uniform sampling's with a thinner decision buffer, and 1.39× with the
+/// quarter it has (see docs/TRADEOFF.md).
 fn relmse_optimal(film: &Accumulator, check: &adaptive::Check, adaptive: &Adaptive, spp: u32, budget: f64) -> Vec<u32> {
-    let floor = adaptive.error_floor as f64;
     let deviations: Vec<f64> = film
         .pixels
         .iter()
@@ -355,8 +355,7 @@ fn relmse_optimal(film: &Accumulator, check: &adaptive::Check, adaptive: &Adapti
         .map(|(p, &pooled)| {
             let nd = p.decision.count as f64;
             let variance = (p.decision.variance() * nd + pooled * POOLED_WEIGHT) / (nd + POOLED_WEIGHT);
-            let m = p.decision.mean();
-            let r = (variance / (m * m + floor * floor)).element_sum().sqrt();
+            let r = adaptive::pixel_error(p, variance, adaptive.error_floor) * (p.estimate.count as f64).sqrt();
             r / (p.rays as f64 / p.count() as f64).sqrt()
         })
         .collect();

@@ -134,7 +134,7 @@ pub struct Reference {
 pub fn reference(name: &str) -> Reference {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name);
     let (width, _, mean) = fastpt::film::read_exr_rgb(&path, "").unwrap();
-    let (_, _, stderr) = fastpt::film::read_exr_rgb(&path, "stderr.").unwrap();
+    let (_, _, stderr) = fastpt::film::read_exr_rgb(&path, "stderr").unwrap();
     Reference { width: width as usize, mean, stderr }
 }
 
