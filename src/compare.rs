@@ -3,7 +3,7 @@
 //! false-colour map of the per-pixel error.
 
 use crate::error::Error;
-use crate::film::{self, describe_layer, read_layer, Format};
+use crate::film::{self, describe_layer, read_layer, Format, Layer};
 use crate::plot::{self, FONT};
 use glam::Vec3A;
 use plotters::prelude::*;
@@ -19,6 +19,9 @@ value of every pixel pooled:
                channel), sorted, the largest ceil(n/1000) are dropped (none when n = 1)
   MAE          mean |a-b|
   max          max |a-b|
+  SSIM         for R, G, B layers of at least 11x11: mean SSIM (Wang et al. 2004) of the
+               sRGB-encoded luminance clamped to [0, 1], 11x11 Gaussian window (sigma 1.5),
+               K1 0.01, K2 0.03, over the windows inside the image; 1 for equal images
 Exit status: 0; 1 when relMSE (untrimmed, all channels) exceeds --max-relmse or is NaN;
 2 on any error.";
 
@@ -292,6 +295,9 @@ fn run(args: &Args) -> Result<bool, Error> {
         image.height
     );
     print!("{}", table(&reference.names, &comparison));
+    if let Some(ssim) = rgb_ssim(&image, &reference) {
+        println!("SSIM {ssim:.6} (sRGB luminance, 11×11 Gaussian window)");
+    }
     if let Some(path) = &args.error_image {
         let errors = pixel_errors(&a, &b, args.error_metric);
         let max = args.error_max.unwrap_or_else(|| colour_scale_max(&errors));
@@ -311,6 +317,16 @@ fn run(args: &Args) -> Result<bool, Error> {
         }
         _ => Ok(true),
     }
+}
+
+/// SSIM of an R, G, B layer against its reference (`ssim::ssim`); `None` for other layers
+/// and for images smaller than its window.
+fn rgb_ssim(image: &Layer, reference: &Layer) -> Option<f64> {
+    if image.names != ["R", "G", "B"] {
+        return None;
+    }
+    let pixels = |l: &Layer| -> Vec<Vec3A> { (0..l.width * l.height).map(|i| Vec3A::new(l.channels[0][i], l.channels[1][i], l.channels[2][i])).collect() };
+    crate::ssim::ssim(&pixels(image), &pixels(reference), image.width, image.height)
 }
 
 /// Runs `fastpt compare`; the exit code is 0, 1 when relMSE exceeds `--max-relmse`, 2 on error.

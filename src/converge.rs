@@ -26,8 +26,9 @@ pub struct Args {
 const FLAGS_HELP: &str = "\
 Every other flag is a render flag (see `fastpt --help`) and applies to every variant.
 The CSV has one row per variant and budget:
-  variant,budget,seconds,spp,rmse,relmse,relmse_trimmed
-seconds is the cumulative render time (not loading or building), spp the mean per pixel;
+  variant,budget,seconds,spp,rmse,relmse,relmse_trimmed,ssim
+seconds is the cumulative render time (not loading or building), spp the mean per pixel,
+ssim as `fastpt compare --help` defines it (NaN below 11x11);
 for a --denoise variant, the image is the denoised one and seconds include its denoising.
 Exit status: 0, or 2 on any error.";
 
@@ -122,16 +123,18 @@ pub struct Row {
     pub rmse: f64,
     pub rel_mse: f64,
     pub rel_mse_trimmed: f64,
+    /// `ssim::ssim` against the reference (NaN below its window size).
+    pub ssim: f64,
 }
 
-pub const CSV_HEADER: &str = "variant,budget,seconds,spp,rmse,relmse,relmse_trimmed";
+pub const CSV_HEADER: &str = "variant,budget,seconds,spp,rmse,relmse,relmse_trimmed,ssim";
 
 fn csv(rows: &[Row]) -> String {
     let mut out = format!("{CSV_HEADER}\n");
     for r in rows {
         out += &format!(
-            "{},{},{:.6},{:.3},{:e},{:e},{:e}\n",
-            r.variant, r.budget, r.seconds, r.spp, r.rmse, r.rel_mse, r.rel_mse_trimmed
+            "{},{},{:.6},{:.3},{:e},{:e},{:e},{:.6}\n",
+            r.variant, r.budget, r.seconds, r.spp, r.rmse, r.rel_mse, r.rel_mse_trimmed, r.ssim
         );
     }
     out
@@ -276,8 +279,9 @@ fn measure(variant: &Variant, budgets: &Budgets, reference: &[Vec3A]) -> Result<
             rmse: metrics.rmse,
             rel_mse: metrics.rel_mse,
             rel_mse_trimmed: metrics.rel_mse_trimmed,
+            ssim: crate::ssim::ssim(&mean, reference, image.width as usize, image.height as usize).unwrap_or(f64::NAN),
         };
-        println!("{:<12} budget {:<8} {:>9.3} s {:>10.1} spp  relMSE {:.4e}  RMSE {:.4e}", row.variant, row.budget, row.seconds, row.spp, row.rel_mse, row.rmse);
+        println!("{:<12} budget {:<8} {:>9.3} s {:>10.1} spp  relMSE {:.4e}  RMSE {:.4e}  SSIM {:.4}", row.variant, row.budget, row.seconds, row.spp, row.rel_mse, row.rmse, row.ssim);
         rows.push(row);
     }
     Ok(rows)

@@ -22,6 +22,7 @@ pub mod progress;
 pub mod sampler;
 pub mod sampling;
 pub mod scene;
+pub mod ssim;
 // Statistical test support: for this crate's tests and, through the `testing` feature that
 // the dev-dependency on itself turns on, for tests/. Not part of the product's API.
 #[cfg(any(test, feature = "testing"))]

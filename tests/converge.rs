@@ -19,7 +19,7 @@ fn read_csv(path: &std::path::Path) -> Vec<(String, f64, f64)> {
     lines
         .map(|line| {
             let fields: Vec<&str> = line.split(',').collect();
-            assert_eq!(fields.len(), 7, "{line}");
+            assert_eq!(fields.len(), 8, "{line}");
             (fields[0].to_string(), fields[3].parse().unwrap(), fields[5].parse().unwrap())
         })
         .collect()
