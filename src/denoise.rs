@@ -21,6 +21,7 @@ pub enum DenoiseQuality {
 
 /// Seconds OIDN is expected to take on `megapixels`, for `--time`: measured on 2 cores
 /// (AVX-512) with albedo and normal, prefiltering included for `high`, rounded up.
+/// `megapixels` is the image's; the mirrored border is counted in the rates.
 pub fn estimated_seconds(quality: DenoiseQuality, megapixels: f64) -> f64 {
     let per_megapixel = match quality {
         DenoiseQuality::Fast => FAST_SECONDS_PER_MP,
@@ -35,8 +36,9 @@ pub fn estimated_seconds(quality: DenoiseQuality, megapixels: f64) -> f64 {
 pub fn denoise(film: &Film, quality: DenoiseQuality) -> Result<Vec<Vec3A>, Error> {
     let fail = |what: &str, e: oidn::Error| Error::msg(format!("OIDN: {what}: {e:?}"));
     let features = film.features.as_ref().ok_or_else(|| Error::msg("--denoise needs the albedo and normal layers"))?;
-    let (w, h) = (film.width as usize, film.height as usize);
-    let flat = |v: &[Vec3A]| v.iter().flat_map(|p| p.to_array()).collect::<Vec<f32>>();
+    let (width, height) = (film.width as usize, film.height as usize);
+    let (w, h) = (width + 2 * BORDER, height + 2 * BORDER);
+    let flat = |v: &[Vec3A]| mirrored(v, width, height).iter().flat_map(|p| p.to_array()).collect::<Vec<f32>>();
     let device = oidn::Device::cpu().map_err(|e| fail("no CPU device", e))?;
     let (mut albedo, mut normal) = (flat(&features.albedo), flat(&features.normal));
     let clean_aux = quality == DenoiseQuality::High;
@@ -58,7 +60,45 @@ pub fn denoise(film: &Film, quality: DenoiseQuality) -> Result<Vec<Vec3A>, Error
     let color = flat(&film.mean);
     let mut out = vec![0.0f32; color.len()];
     filter.filter(&color, &mut out).map_err(|e| fail("filter", e))?;
-    Ok(out.chunks_exact(3).map(|c| Vec3A::new(c[0], c[1], c[2])).collect())
+    let at = |x: usize, y: usize| Vec3A::from_slice(&out[3 * ((y + BORDER) * w + x + BORDER)..]);
+    let denoised: Vec<Vec3A> = (0..height).flat_map(|y| (0..width).map(move |x| (x, y))).map(|(x, y)| at(x, y)).collect();
+    Ok(with_means_of(denoised, &film.mean))
+}
+
+/// `denoised` scaled per channel so that its image mean is `render`'s. The render's mean is
+/// unbiased and OIDN's is not: on the Cornell box at 4 spp it moved the channel means by
+/// +1.1% to +3.1% (`balanced`, `high`) and +5% to +8% (`fast`), always upwards. The scale
+/// takes that bias out of the means and from every pixel in proportion; measured on
+/// `cornell-box` and `cornell-glass` at 4 to 64 spp, RMSE fell 4–7% and relMSE rose 1–3%.
+#[cfg(feature = "oidn")]
+fn with_means_of(mut denoised: Vec<Vec3A>, render: &[Vec3A]) -> Vec<Vec3A> {
+    let sum = |v: &[Vec3A]| v.iter().fold(glam::DVec3::ZERO, |s, p| s + p.as_dvec3());
+    let (want, got) = (sum(render), sum(&denoised));
+    let scale = glam::DVec3::select(got.cmpgt(glam::DVec3::ZERO), want / got, glam::DVec3::ONE).as_vec3a();
+    denoised.iter_mut().for_each(|p| *p *= scale);
+    denoised
+}
+
+/// Pixels of mirrored image the denoiser sees around each side. OIDN's network pads its
+/// input itself, and on a flat sky it then makes bands at the image's edges: a constant
+/// 0.5, 0.25, 1 came out 15–33% off in the outer 2–3 pixels (0.4% inside). With 16
+/// mirrored pixels the edges are as good as the inside (0.5%); 8 left 0.6%.
+#[cfg(feature = "oidn")]
+const BORDER: usize = 16;
+
+/// `image` (`width`×`height`) with `BORDER` pixels mirrored around it (edge pixels repeated,
+/// as in `abc|cba`), row-major, `width + 2·BORDER` wide.
+#[cfg(feature = "oidn")]
+fn mirrored(image: &[Vec3A], width: usize, height: usize) -> Vec<Vec3A> {
+    // Index into 0..n of position i on the padded axis, reflected at both ends (repeatedly,
+    // for images narrower than the border).
+    let reflect = |i: usize, n: usize| {
+        let period = 2 * n;
+        let j = (i + period - BORDER % period) % period;
+        if j < n { j } else { period - 1 - j }
+    };
+    let (w, h) = (width + 2 * BORDER, height + 2 * BORDER);
+    (0..h).flat_map(|y| (0..w).map(move |x| (x, y))).map(|(x, y)| image[reflect(y, height) * width + reflect(x, width)]).collect()
 }
 
 /// Denoises an auxiliary image in place: the `RT` filter with only that image (`name` is
@@ -103,3 +143,34 @@ const STARTUP_SECONDS: f64 = 0.05;
 const FAST_SECONDS_PER_MP: f64 = 0.8;
 const BALANCED_SECONDS_PER_MP: f64 = 1.4;
 const HIGH_SECONDS_PER_MP: f64 = 7.0;
+
+#[cfg(all(test, feature = "oidn"))]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_border_mirrors_the_image_about_its_edges() {
+        let (width, height) = (3, 2);
+        let image: Vec<Vec3A> = (0..6).map(|i| Vec3A::splat(i as f32)).collect();
+        let padded = mirrored(&image, width, height);
+        let w = width + 2 * BORDER;
+        assert_eq!(padded.len(), w * (height + 2 * BORDER));
+        let at = |x: isize, y: isize| padded[((y + BORDER as isize) as usize) * w + (x + BORDER as isize) as usize].x;
+        // The image itself, then its mirror images: x = -1 is x = 0, x = 3 is x = 2, x = 5 is x = 0.
+        assert_eq!((0..3).map(|x| at(x, 1)).collect::<Vec<_>>(), [3.0, 4.0, 5.0]);
+        assert_eq!([at(-1, 0), at(-2, 0), at(3, 0), at(4, 0), at(5, 0), at(6, 0)], [0.0, 1.0, 2.0, 1.0, 0.0, 0.0]);
+        assert_eq!([at(0, -1), at(0, 2), at(0, 3), at(0, 4)], [0.0, 3.0, 0.0, 0.0]);
+        // Far out, the reflection keeps going with period 6: x = -16 is x = 2.
+        assert_eq!(at(-16, 0), 2.0);
+    }
+
+    #[test]
+    fn the_denoised_image_gets_the_renders_channel_means() {
+        let render = [Vec3A::new(1.0, 0.0, 2.0), Vec3A::new(3.0, 0.0, 2.0)];
+        let denoised = vec![Vec3A::new(1.5, 0.0, 1.0), Vec3A::new(2.5, 0.0, 3.0)];
+        // Red already has the mean 2; blue's 2 is 1.0× its own; green has nothing to scale.
+        assert_eq!(with_means_of(denoised.clone(), &render), denoised);
+        let brighter: Vec<Vec3A> = denoised.iter().map(|&p| p * Vec3A::new(2.0, 1.0, 4.0)).collect();
+        assert_eq!(with_means_of(brighter, &render), denoised);
+    }
+}

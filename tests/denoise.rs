@@ -1,6 +1,7 @@
 //! `--denoise` (OIDN): the denoised image is closer to the Mitsuba reference than the render
-//! it came from, the render is kept bit for bit as the EXR's `noisy` layer, and `--time`
-//! leaves the denoiser its estimated time.
+//! it came from, finite, with the reference's mean; the render is kept bit for bit as the
+//! EXR's `noisy` layer; an image without features still denoises to a finite one; and
+//! `--time` leaves the denoiser its estimated time.
 #![cfg(feature = "oidn")]
 
 mod common;
@@ -21,7 +22,7 @@ fn denoising_lowers_the_error_and_keeps_the_render_as_the_noisy_layer() {
     let scene = scene_path("cornell-box/cornell-box.obj");
     let run = |out: &str, extra: &[&str]| {
         let path = dir.join(out);
-        let args = [&[scene.to_str().unwrap(), "-o", path.to_str().unwrap(), "--width", "128", "--height", "128", "--spp", "16", "-q"][..], extra].concat();
+        let args = [&[scene.to_str().unwrap(), "-o", path.to_str().unwrap(), "--width", "128", "--height", "128", "--spp", "4", "-q"][..], extra].concat();
         let status = Command::new(env!("CARGO_BIN_EXE_fastpt")).args(&args).status().unwrap();
         assert!(status.success(), "fastpt {args:?}");
         path
@@ -35,8 +36,38 @@ fn denoising_lowers_the_error_and_keeps_the_render_as_the_noisy_layer() {
     let r = reference("cornell-box-128.exr").mean;
     let (before, after) = (relmse(&noisy, &r), relmse(&clean, &r));
     eprintln!("relMSE against Mitsuba: {before:.3e} rendered, {after:.3e} denoised");
-    // Measured 15× (2.18e-2 to 1.47e-3); a 4× bound leaves room for OIDN versions and seeds.
-    assert!(after < before / 4.0, "denoising took relMSE from {before:.3e} to {after:.3e}");
+    // Measured at 4 spp: 22× (8.67e-2 to 3.96e-3); the 5× leaves room for OIDN
+    // versions and seeds.
+    assert!(after < before / 5.0, "denoising took relMSE from {before:.3e} to {after:.3e}");
+    assert!(clean.iter().all(|p| p.is_finite()), "the denoised image has non-finite pixels");
+    let mean = |image: &[glam::Vec3A]| image.iter().map(|p| p.as_dvec3()).sum::<glam::DVec3>() / image.len() as f64;
+    let (got, want) = (mean(&clean), mean(&r));
+    assert!(((got - want) / want).abs().max_element() < 0.02, "denoised mean {got} against the reference's {want}");
+    // The render's mean is unbiased; OIDN's is not (it moved these means by +1.5%, +1.1%,
+    // +1.9%, less than the 2% but always upwards), so the denoised image keeps the render's
+    // channel means (`denoise::with_means_of`), up to f32 rounding.
+    let shift = (got - mean(&noisy)) / mean(&noisy);
+    assert!(shift.abs().max_element() < 1e-5, "denoising moved the image mean by {shift}");
+}
+
+#[test]
+fn an_image_without_features_denoises_to_a_finite_one() {
+    // The camera sees only the environment: albedo, normal and depth are zero everywhere.
+    let dir = temp_dir("denoise-featureless");
+    let scene = common::write_scene(&dir, common::TRIANGLE, None);
+    let out = dir.join("env.exr");
+    let args = [scene.to_str().unwrap(), "--eye", "0,0,1", "--look-at", "0,0,5", "--environment", "0.5,0.25,1", "--width", "32", "--height", "32", "--spp", "4", "--denoise", "--aov", "albedo", "-o", out.to_str().unwrap(), "-q"];
+    let status = Command::new(env!("CARGO_BIN_EXE_fastpt")).args(args).status().unwrap();
+    assert!(status.success(), "fastpt {args:?}");
+    let (_, _, image) = read_exr_rgb(&out, "").unwrap();
+    let (_, _, albedo) = read_exr_rgb(&out, "albedo").unwrap();
+    assert!(albedo.iter().all(|&a| a == glam::Vec3A::ZERO), "the scene was meant to have no features");
+    for p in &image {
+        assert!(p.is_finite(), "non-finite denoised pixel {p}");
+        // A constant image stays constant. Measured 0.26% at most; without the mirrored border
+        // (`denoise::BORDER`) OIDN made 15–33% bands along the edges.
+        assert!(((*p - glam::Vec3A::new(0.5, 0.25, 1.0)) / glam::Vec3A::new(0.5, 0.25, 1.0)).abs().max_element() < 0.02, "denoised {p}");
+    }
 }
 
 #[test]
