@@ -57,12 +57,17 @@ pub fn denoise(film: &Film, quality: DenoiseQuality) -> Result<Vec<Vec3A>, Error
             DenoiseQuality::Balanced => oidn::Quality::Balanced,
             DenoiseQuality::High => oidn::Quality::High,
         });
-    let color = flat(&film.mean);
+    // What the camera rays saw of lights is left out and added back afterwards: it has no
+    // noise to remove, and OIDN blurred the light's edges (98% of the denoised Cornell box's
+    // squared error was in its 134 light pixels). The difference is non-negative, as every
+    // sample's emitted part is part of its radiance, up to rounding.
+    let scattered: Vec<Vec3A> = film.mean.iter().zip(&features.emitted).map(|(&l, &e)| (l - e).max(Vec3A::ZERO)).collect();
+    let color = flat(&scattered);
     let mut out = vec![0.0f32; color.len()];
     filter.filter(&color, &mut out).map_err(|e| fail("filter", e))?;
     let at = |x: usize, y: usize| Vec3A::from_slice(&out[3 * ((y + BORDER) * w + x + BORDER)..]);
     let denoised: Vec<Vec3A> = (0..height).flat_map(|y| (0..width).map(move |x| (x, y))).map(|(x, y)| at(x, y)).collect();
-    Ok(with_means_of(denoised, &film.mean))
+    Ok(with_means_of(denoised, &scattered).into_iter().zip(&features.emitted).map(|(d, &e)| d + e).collect())
 }
 
 /// `denoised` scaled per channel so that its image mean is `render`'s. The render's mean is

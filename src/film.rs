@@ -112,6 +112,7 @@ pub struct FeatureSums {
     pub albedo: DVec3,
     pub normal: DVec3,
     pub depth: f64,
+    pub emitted: DVec3,
     /// Samples whose camera ray hit something: `depth` averages over these alone.
     pub hits: u32,
     pub count: u32,
@@ -123,6 +124,7 @@ impl FeatureSums {
         self.count += 1;
         self.albedo += f.albedo.as_dvec3();
         self.normal += f.normal.as_dvec3();
+        self.emitted += f.emitted.as_dvec3();
         if f.depth.is_finite() {
             self.depth += f.depth as f64;
             self.hits += 1;
@@ -139,6 +141,8 @@ pub struct Features {
     pub normal: Vec<Vec3A>,
     /// The mean camera-ray hit distance over the samples that hit (infinite where none did).
     pub depth: Vec<f32>,
+    /// The mean radiance the camera rays found themselves (`PathFeatures::emitted`).
+    pub emitted: Vec<Vec3A>,
 }
 
 /// Which samples an image averages.
@@ -195,6 +199,7 @@ impl Accumulator {
                 albedo: sums.iter().map(|f| (f.albedo / f.count.max(1) as f64).as_vec3().into()).collect(),
                 normal: sums.iter().map(|f| f.normal.as_vec3().normalize_or_zero().into()).collect(),
                 depth: sums.iter().map(|f| if f.hits == 0 { f32::INFINITY } else { (f.depth / f.hits as f64) as f32 }).collect(),
+                emitted: sums.iter().map(|f| (f.emitted / f.count.max(1) as f64).as_vec3().into()).collect(),
             }),
             noisy: None,
         }

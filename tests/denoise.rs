@@ -36,7 +36,13 @@ fn denoising_lowers_the_error_and_keeps_the_render_as_the_noisy_layer() {
     let r = reference("cornell-box-128.exr").mean;
     let (before, after) = (relmse(&noisy, &r), relmse(&clean, &r));
     eprintln!("relMSE against Mitsuba: {before:.3e} rendered, {after:.3e} denoised");
-    // Measured at 4 spp: 22× (8.67e-2 to 3.96e-3); the 5× leaves room for OIDN
+    // The light (radiance 39 against 0.3 beside it): OIDN blurred its edges, 6.1× the
+    // render's squared error there, until what the camera rays see of it was left out of
+    // denoising (`PathFeatures::emitted`). Measured 1.006× with it left out.
+    let light_error = |image: &[glam::Vec3A]| image.iter().zip(&r).filter(|(_, b)| b.min_element() > 3.0).map(|(a, b)| (*a - *b).length_squared() as f64).sum::<f64>();
+    let (rough, smooth) = (light_error(&noisy), light_error(&clean));
+    assert!(smooth < 1.5 * rough, "squared error on the light: {rough:.3e} rendered, {smooth:.3e} denoised");
+    // Measured at 4 spp: 14× (8.67e-2 to 6.22e-3); the 5× leaves room for OIDN
     // versions and seeds.
     assert!(after < before / 5.0, "denoising took relMSE from {before:.3e} to {after:.3e}");
     assert!(clean.iter().all(|p| p.is_finite()), "the denoised image has non-finite pixels");

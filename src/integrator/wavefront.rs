@@ -37,10 +37,14 @@ pub struct PathFeatures {
     /// The world-space shading normal, turned to face the ray that found it.
     pub normal: Vec3A,
     pub depth: f32,
+    /// What the camera ray itself found: the emission of the surface it hit, or the
+    /// environment. It has no Monte Carlo noise beyond the pixel footprint's, so the
+    /// denoiser leaves it out (`denoise::denoise`).
+    pub emitted: Vec3A,
 }
 
 impl PathFeatures {
-    const NONE: PathFeatures = PathFeatures { albedo: Vec3A::ZERO, normal: Vec3A::ZERO, depth: f32::INFINITY };
+    const NONE: PathFeatures = PathFeatures { albedo: Vec3A::ZERO, normal: Vec3A::ZERO, depth: f32::INFINITY, emitted: Vec3A::ZERO };
 }
 
 struct PathState {
@@ -175,6 +179,9 @@ impl<'a> Wavefront<'a> {
                 if le != Vec3A::ZERO {
                     let weight = bsdf_weight(strategy, state.bsdf_pdf, || lights.pdf_environment());
                     state.radiance += state.throughput * le * weight;
+                    if depth == 1 && state.features_pending {
+                        state.features.emitted = state.throughput * le * weight;
+                    }
                 }
                 continue;
             }
@@ -183,6 +190,9 @@ impl<'a> Wavefront<'a> {
                 let p_light = || lights.pdf_triangle(hit.prim, state.origin, ray.org + hit.t * ray.dir, ray.dir);
                 let weight = bsdf_weight(strategy, state.bsdf_pdf, p_light);
                 state.radiance += state.throughput * le * weight;
+                if depth == 1 && state.features_pending {
+                    state.features.emitted = state.throughput * le * weight;
+                }
             }
             if depth > settings.max_depth {
                 continue;
