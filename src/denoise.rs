@@ -142,12 +142,13 @@ pub fn denoise(_: &Film, _: DenoiseQuality) -> Result<Vec<Vec3A>, Error> {
     available().map(|()| unreachable!("available() refuses builds without oidn"))
 }
 
-// Measured with `fastpt --denoise` at 512² on the common scene (2 threads, AVX-512, under
-// load): 0.18 s fast, 0.32 s balanced, 1.64–1.71 s high (three filters); rounded up.
+// Measured with `fastpt --denoise` on the Cornell box at 1920×1080 (2 threads, AVX-512,
+// beside lowest-priority builds), mirrored border included: 1.83 s fast, 2.96 s balanced,
+// 13.7 s high (three filters), i.e. 0.88, 1.43 and 6.6 s per megapixel; rounded up.
 const STARTUP_SECONDS: f64 = 0.05;
-const FAST_SECONDS_PER_MP: f64 = 0.8;
-const BALANCED_SECONDS_PER_MP: f64 = 1.4;
-const HIGH_SECONDS_PER_MP: f64 = 7.0;
+const FAST_SECONDS_PER_MP: f64 = 1.0;
+const BALANCED_SECONDS_PER_MP: f64 = 1.7;
+const HIGH_SECONDS_PER_MP: f64 = 7.5;
 
 #[cfg(all(test, feature = "oidn"))]
 mod tests {
