@@ -96,7 +96,7 @@ pub fn write_log_log(path: &Path, size: (u32, u32), plot: &LogLog, curves: &[Cur
             .x_desc(plot.x_label)
             .y_desc(plot.y_label)
             // Counts (triangles) get exponents; seconds keep their decimals.
-            .x_label_formatter(&|x| if *x >= 1e4 { format!("{x:.0e}") } else { format!("{x:.3}") })
+            .x_label_formatter(&|x| if *x >= 1e3 { format!("{x:.0e}") } else { format!("{x:.3}") })
             .y_label_formatter(&|y| format!("{y:.1e}"))
             .label_style((FONT, 13))
             .axis_desc_style((FONT, 14))
