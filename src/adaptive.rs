@@ -69,7 +69,7 @@ pub struct Check {
 /// Applies the rule to every pixel of `film`.
 pub fn check(film: &Accumulator, settings: &Adaptive, max_spp: u32) -> Check {
     let (w, h) = (film.width as usize, film.height as usize);
-    let decisions: Vec<Moments> = film.pixels.iter().map(|p| p.decision).collect();
+    let decisions: Vec<Moments> = film.pixels.iter().map(|p| p.decision.moments()).collect();
     let variance = pooled_variance(film.width, film.height, &decisions);
     let fourth = pooled(film.width, film.height, &decisions.iter().map(Moments::fourth_central_moment).collect::<Vec<_>>());
     let errors: Vec<f64> = film.pixels.iter().zip(&variance).map(|(p, &v)| pixel_error(p, v, settings.error_floor)).collect();

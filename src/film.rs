@@ -15,7 +15,65 @@ use std::path::{Path, PathBuf};
 /// errors within ±2 (heavy-tailed pixels stopped before their rare paths had shown up).
 pub const DECISION_EVERY: u32 = 4;
 
-/// Running sums of one buffer's samples, in f64 so a long render loses no precision.
+/// The largest radiance a sample may have in any channel, so that its square, an
+/// `ExactSum` term, stays below 2^64. A larger sample is counted and set to zero, as a
+/// non-finite one is.
+pub const RADIANCE_LIMIT: f32 = 4294967296.0;
+
+/// A sum of reals kept exactly on the grid of multiples of 2^-64, as a 192-bit two's
+/// complement integer in units of 2^-64 (three little-endian 64-bit limbs). Exact sums do not
+/// depend on the order or grouping of their terms, so a pixel's samples give the same bits
+/// whether they were taken in one render or in passes, shards on other machines or a resumed
+/// render, and merging parts is plain addition. Each term is rounded to the grid (half away
+/// from zero): an f32
+/// radiance of at least 2^-41 and a squared radiance of at least 2^-17 are kept exactly, and
+/// smaller ones to 2^-64 absolutely. Terms are below 2^64 and a pixel takes fewer than 2^32
+/// samples, so sums stay below 2^96 and cannot overflow.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ExactSum(pub [u64; 3]);
+
+impl ExactSum {
+    /// Adds `t`, whose magnitude must be below 2^64, rounded to the grid.
+    #[inline]
+    pub fn add(&mut self, t: f64) {
+        debug_assert!(t.abs() < 18446744073709551616.0, "{t} is out of an exact sum's range");
+        let bits = t.to_bits();
+        let exponent = ((bits >> 52) & 0x7ff) as i32;
+        // t = mantissa · 2^(exponent − 1075), i.e. mantissa · 2^(exponent − 1011) grid units;
+        // subnormals are far below the grid and round to zero.
+        let mantissa = (bits & ((1 << 52) - 1)) | (1 << 52);
+        let shift = exponent - 1011;
+        let units: u128 = if exponent == 0 || shift <= -54 {
+            0
+        } else if shift >= 0 {
+            (mantissa as u128) << shift
+        } else {
+            (((mantissa >> (-shift - 1)) + 1) >> 1) as u128
+        };
+        let low = self.0[0] as u128 | (self.0[1] as u128) << 64;
+        let (low, carry) = if t < 0.0 { low.overflowing_sub(units) } else { low.overflowing_add(units) };
+        let high = if t < 0.0 { self.0[2].wrapping_sub(carry as u64) } else { self.0[2].wrapping_add(carry as u64) };
+        self.0 = [low as u64, (low >> 64) as u64, high];
+    }
+
+    /// The exact sum of both.
+    pub fn merged(&self, other: &ExactSum) -> ExactSum {
+        let (a, b) = (self.0[0] as u128 | (self.0[1] as u128) << 64, other.0[0] as u128 | (other.0[1] as u128) << 64);
+        let (low, carry) = a.overflowing_add(b);
+        ExactSum([low as u64, (low >> 64) as u64, self.0[2].wrapping_add(other.0[2]).wrapping_add(carry as u64)])
+    }
+
+    /// The sum, rounded to f64 (a function of the exact value alone).
+    pub fn to_f64(&self) -> f64 {
+        let negative = (self.0[2] as i64) < 0;
+        let magnitude = if negative { ExactSum([!self.0[0], !self.0[1], !self.0[2]]).merged(&ExactSum([1, 0, 0])) } else { *self };
+        let low = magnitude.0[0] as u128 | (magnitude.0[1] as u128) << 64;
+        let value = magnitude.0[2] as f64 * 18446744073709551616.0 + low as f64 / 18446744073709551616.0;
+        if negative { -value } else { value }
+    }
+}
+
+/// A buffer's sums as f64: what the image, its standard error and adaptive sampling read.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Moments {
     pub count: u32,
@@ -28,16 +86,6 @@ pub struct Moments {
 }
 
 impl Moments {
-    #[inline]
-    fn add(&mut self, l: DVec3) {
-        let sq = l * l;
-        self.count += 1;
-        self.sum += l;
-        self.sum_sq += sq;
-        self.sum_cube += sq * l;
-        self.sum_fourth += sq * sq;
-    }
-
     /// The fourth central moment per channel (the plug-in estimate).
     pub fn fourth_central_moment(&self) -> DVec3 {
         if self.count == 0 {
@@ -60,49 +108,109 @@ impl Moments {
         let n = self.count as f64;
         ((self.sum_sq - self.sum * self.sum / n) / (n - 1.0)).max(DVec3::ZERO)
     }
+}
 
-    fn merged(&self, other: &Moments) -> Moments {
-        Moments {
+/// Running sums of one buffer's samples. The sums of radiance and of its square, which the
+/// image and its standard error come from, are exact (`ExactSum`), so any grouping of the
+/// samples gives the same bits; the sums of cubes and fourth powers, which only adaptive
+/// sampling reads (and which render states do not keep), are f64 sums in index order.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Buffer {
+    pub count: u32,
+    pub sum: [ExactSum; 3],
+    pub sum_sq: [ExactSum; 3],
+    pub sum_cube: DVec3,
+    pub sum_fourth: DVec3,
+}
+
+impl Buffer {
+    /// Adds a sample whose every channel is finite and below `RADIANCE_LIMIT`.
+    #[inline]
+    fn add(&mut self, l: DVec3) {
+        let sq = l * l;
+        self.count += 1;
+        for c in 0..3 {
+            self.sum[c].add(l[c]);
+            self.sum_sq[c].add(sq[c]);
+        }
+        self.sum_cube += sq * l;
+        self.sum_fourth += sq * sq;
+    }
+
+    /// Both buffers' samples together.
+    pub fn merged(&self, other: &Buffer) -> Buffer {
+        Buffer {
             count: self.count + other.count,
-            sum: self.sum + other.sum,
-            sum_sq: self.sum_sq + other.sum_sq,
+            sum: std::array::from_fn(|c| self.sum[c].merged(&other.sum[c])),
+            sum_sq: std::array::from_fn(|c| self.sum_sq[c].merged(&other.sum_sq[c])),
             sum_cube: self.sum_cube + other.sum_cube,
             sum_fourth: self.sum_fourth + other.sum_fourth,
         }
     }
+
+    pub fn moments(&self) -> Moments {
+        let f64s = |sums: &[ExactSum; 3]| DVec3::new(sums[0].to_f64(), sums[1].to_f64(), sums[2].to_f64());
+        Moments { count: self.count, sum: f64s(&self.sum), sum_sq: f64s(&self.sum_sq), sum_cube: self.sum_cube, sum_fourth: self.sum_fourth }
+    }
+
+    pub fn mean(&self) -> DVec3 {
+        self.moments().mean()
+    }
+
+    pub fn variance(&self) -> DVec3 {
+        self.moments().variance()
+    }
 }
 
-/// One pixel's samples so far, split into the decision and estimate buffers. Samples are
-/// added in index order, so the sums depend only on which samples were taken, never on how
-/// they were grouped into passes or tiles.
+/// One pixel's samples so far, split into the decision and estimate buffers by their index.
+/// Its samples are `first..first + count()`: a full render starts at 0, a shard of one
+/// (`--samples A..B`) at A.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct PixelSums {
-    pub decision: Moments,
-    pub estimate: Moments,
+    pub first: u32,
+    pub decision: Buffer,
+    pub estimate: Buffer,
     /// Rays the pixel's samples traced: what its samples cost, for adaptive sampling.
     pub rays: u64,
 }
 
 impl PixelSums {
-    /// Samples taken so far, which is also the index of the next one.
+    /// Samples taken so far.
     #[inline]
     pub fn count(&self) -> u32 {
         self.decision.count + self.estimate.count
     }
 
-    /// Adds the next sample (index `count()`), whose path traced `rays` rays; a non-finite
-    /// value counts as zero and returns false.
+    /// The index of the next sample.
+    #[inline]
+    pub fn next_index(&self) -> u32 {
+        self.first + self.count()
+    }
+
+    /// Adds the next sample (index `next_index()`), whose path traced `rays` rays; a
+    /// non-finite value, or one above `RADIANCE_LIMIT`, counts as zero and returns false.
     #[inline]
     pub fn add(&mut self, l: Vec3A, rays: u32) -> bool {
         self.rays += rays as u64;
-        let finite = l.is_finite();
-        let l = if finite { l.as_dvec3() } else { DVec3::ZERO };
-        if self.count().is_multiple_of(DECISION_EVERY) {
+        let usable = l.is_finite() && l.abs().max_element() < RADIANCE_LIMIT;
+        let l = if usable { l.as_dvec3() } else { DVec3::ZERO };
+        if self.next_index().is_multiple_of(DECISION_EVERY) {
             self.decision.add(l);
         } else {
             self.estimate.add(l);
         }
-        finite
+        usable
+    }
+
+    /// Both pixels' samples together: `other`'s range must follow or precede this one's
+    /// without overlap (the caller checks), and the sums are exact, so the order does not matter.
+    pub fn merged(&self, other: &PixelSums) -> PixelSums {
+        PixelSums {
+            first: self.first.min(other.first),
+            decision: self.decision.merged(&other.decision),
+            estimate: self.estimate.merged(&other.estimate),
+            rays: self.rays + other.rays,
+        }
     }
 }
 
@@ -180,8 +288,8 @@ impl Accumulator {
             .pixels
             .iter()
             .map(|p| match estimator {
-                Estimator::AllSamples => p.decision.merged(&p.estimate),
-                Estimator::EstimateBuffer => p.estimate,
+                Estimator::AllSamples => p.decision.merged(&p.estimate).moments(),
+                Estimator::EstimateBuffer => p.estimate.moments(),
             })
             .collect();
         let variance = pooled_variance(self.width, self.height, &moments);
@@ -306,13 +414,19 @@ pub fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<(), Str
 /// Fails early, before a long render, if `path` cannot be written.
 pub fn check_writable(path: &Path) -> Result<Format, Error> {
     let format = Format::from_path(path)?;
+    check_creatable(path)?;
+    Ok(format)
+}
+
+/// Fails if a file cannot be written atomically at `path` (whatever its format).
+pub fn check_creatable(path: &Path) -> Result<(), Error> {
     let temp = temp_path(path);
     std::fs::File::create(&temp).map_err(|e| Error::at(path, format!("cannot write output: {e}")))?;
     let _ = std::fs::remove_file(&temp);
     if path.is_dir() {
         return Err(Error::at(path, "cannot write output: is a directory"));
     }
-    Ok(format)
+    Ok(())
 }
 
 /// Writes `film` by extension: `.exr` linear float RGB plus the `aovs` layers, `.png` sRGB
@@ -531,6 +645,37 @@ mod tests {
     }
 
     #[test]
+    fn exact_sums_do_not_depend_on_order_or_grouping() {
+        // Terms of every magnitude the grid holds and below it, both signs.
+        let terms: Vec<f64> = (0..4000).map(|i| {
+            let x = ((i as f64 * 0.618_033_988_7).fract() - 0.3) * 2f64.powi(i % 97 - 70);
+            if i % 11 == 0 { -x } else { x }
+        }).collect();
+        let sum = |ts: &[f64]| ts.iter().fold(ExactSum::default(), |mut s, &t| { s.add(t); s });
+        let forward = sum(&terms);
+        let mut reversed = terms.clone();
+        reversed.reverse();
+        assert_eq!(sum(&reversed), forward);
+        let (a, b) = terms.split_at(1234);
+        assert_eq!(sum(a).merged(&sum(b)), forward, "two parts merge into the whole");
+        assert_eq!(sum(b).merged(&sum(a)), forward);
+        // Against an f64 sum, which differs from the exact one only by rounding.
+        let naive: f64 = terms.iter().sum();
+        assert!((forward.to_f64() - naive).abs() <= 1e-12 * terms.iter().map(|t| t.abs()).sum::<f64>(), "{} vs {naive}", forward.to_f64());
+        // Exact on the grid: one unit, a negative total and rounding half away from zero.
+        let mut s = ExactSum::default();
+        s.add(2f64.powi(-64));
+        assert_eq!(s.0, [1, 0, 0]);
+        s.add(-3.0 * 2f64.powi(-65));
+        assert_eq!(s.0, [u64::MAX, u64::MAX, u64::MAX], "1 - 2 units is -1");
+        assert_eq!(s.to_f64(), -(2f64.powi(-64)));
+        let mut big = ExactSum::default();
+        big.add(1.5 * 2f64.powi(63));
+        big.add(1.5 * 2f64.powi(63));
+        assert_eq!(big.to_f64(), 3.0 * 2f64.powi(63), "carries into the top limb");
+    }
+
+    #[test]
     fn samples_split_between_the_buffers_in_index_order() {
         let mut p = PixelSums::default();
         for i in 0..10 {
@@ -539,9 +684,9 @@ mod tests {
         assert!(!p.add(Vec3A::splat(f32::NAN), 1), "non-finite samples are reported");
         // Indices 0, 4 and 8 decide; the others (and the zeroed NaN at 10) estimate.
         assert_eq!(p.decision.count, 3);
-        assert_eq!(p.decision.sum, DVec3::splat(12.0));
+        assert_eq!(p.decision.moments().sum, DVec3::splat(12.0));
         assert_eq!(p.estimate.count, 8);
-        assert_eq!(p.estimate.sum, DVec3::splat(1.0 + 2.0 + 3.0 + 5.0 + 6.0 + 7.0 + 9.0));
+        assert_eq!(p.estimate.moments().sum, DVec3::splat(1.0 + 2.0 + 3.0 + 5.0 + 6.0 + 7.0 + 9.0));
         let acc = Accumulator { width: 1, height: 1, pixels: vec![p], features: None };
         let all = acc.film(Estimator::AllSamples);
         assert_eq!(all.mean[0], Vec3A::splat(45.0 / 11.0));
@@ -559,15 +704,16 @@ mod tests {
     fn standard_errors_pool_the_variance_of_the_neighbourhood_inside_the_image() {
         // A 3×2 image whose pixels have per-sample variances 0, 2, 4 / 6, 8, 10 (two samples
         // m ± √(v/2)) and counts 2.
-        let moments: Vec<Moments> = (0..6)
+        let buffers: Vec<Buffer> = (0..6)
             .map(|i| {
                 let d = (i as f64).sqrt();
-                let mut m = Moments::default();
+                let mut m = Buffer::default();
                 m.add(DVec3::splat(5.0 + d));
                 m.add(DVec3::splat(5.0 - d));
                 m
             })
             .collect();
+        let moments: Vec<Moments> = buffers.iter().map(Buffer::moments).collect();
         let pooled = pooled_variance(3, 2, &moments);
         let own: Vec<f64> = moments.iter().map(|m| m.variance().x).collect();
         for (o, i) in own.iter().zip(0..6) {
@@ -577,7 +723,7 @@ mod tests {
         assert!((pooled[0].x - (0.0 + 2.0 + 6.0 + 8.0) / 4.0).abs() < 1e-9);
         assert!((pooled[1].x - 30.0 / 6.0).abs() < 1e-9);
         assert!((pooled[5].x - (2.0 + 4.0 + 8.0 + 10.0) / 4.0).abs() < 1e-9);
-        let acc = Accumulator { width: 3, height: 2, pixels: moments.iter().map(|&m| PixelSums { decision: Moments::default(), estimate: m, rays: 0 }).collect(), features: None };
+        let acc = Accumulator { width: 3, height: 2, pixels: buffers.iter().map(|&m| PixelSums { estimate: m, ..PixelSums::default() }).collect(), features: None };
         let film = acc.film(Estimator::EstimateBuffer);
         assert!((film.variance_of_mean[0].x as f64 - pooled[0].x / 2.0).abs() < 1e-6, "pooled variance over the pixel's own count");
     }
