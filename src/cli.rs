@@ -52,6 +52,9 @@ pub enum Command {
     },
     /// Measure an EXR against a reference EXR: RMSE, relMSE, MAE and max error per channel.
     Compare(crate::compare::Args),
+    /// Merge render states (`--samples A..B --state FILE` shards) into the image one render
+    /// of all their samples gives, bit for bit.
+    Merge(crate::merge::Args),
     /// Error against a reference as samples or time grow, per variant: a CSV, a log-log plot
     /// and efficiencies (`fastpt converge --help` lists its flags).
     Converge(crate::converge::Args),
@@ -62,9 +65,26 @@ pub struct Options {
     /// The scene: an OBJ (a `<name>.toml` beside it is read too), or a `.toml` naming its OBJ.
     #[arg(required_unless_present = "version")]
     pub scene: Option<PathBuf>,
-    /// Output image: `.exr` (linear float RGB) or `.png` (sRGB 8-bit). Default `<scene>.exr`.
+    /// Output image: `.exr` (linear float RGB) or `.png` (sRGB 8-bit). Default `<scene>.exr`
+    /// (with --samples, no image unless given).
     #[arg(short, long)]
     pub output: Option<PathBuf>,
+    /// Render sample indices A to B−1 of every pixel only: a shard of the render, written to
+    /// --state for `fastpt merge`. Any A < B works; the merge is exact.
+    #[arg(long, value_name = "A..B", value_parser = crate::shard::parse_samples, conflicts_with_all = ["spp", "resume"])]
+    pub samples: Option<std::ops::Range<u32>>,
+    /// Write the render state (every pixel's sums; the README gives its format) to FILE, for
+    /// `fastpt merge` and --resume.
+    #[arg(long, value_name = "FILE")]
+    pub state: Option<PathBuf>,
+    /// Continue the render state FILE to --spp samples per pixel, after checking it is of this
+    /// scene, size, seed and settings.
+    #[arg(long, value_name = "FILE")]
+    pub resume: Option<PathBuf>,
+    /// With --state: also write the state every SECONDS seconds while rendering (passes are
+    /// kept shorter than that), so an interrupted render resumes losing at most that much.
+    #[arg(long, value_name = "SECONDS", value_parser = parse_positive::<f64>)]
+    pub checkpoint: Option<f64>,
     /// Ray-tracing backend.
     #[arg(long, value_enum, default_value_t = BackendKind::DEFAULT)]
     pub backend: BackendKind,
@@ -209,7 +229,7 @@ fn parse_positive<T: std::str::FromStr + PartialOrd + Default + Copy + Into<f64>
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct AovList(pub Vec<Aov>);
 
-fn parse_aovs(s: &str) -> Result<AovList, String> {
+pub(crate) fn parse_aovs(s: &str) -> Result<AovList, String> {
     if s.trim() == "none" {
         return Ok(AovList(Vec::new()));
     }
@@ -274,6 +294,8 @@ pub struct Job {
     pub aovs: Vec<Aov>,
     /// `--denoise`, with its quality.
     pub denoise: Option<crate::denoise::DenoiseQuality>,
+    /// Every file the scene was read from (`SceneDesc::sources`).
+    pub sources: Vec<PathBuf>,
 }
 
 /// Resolves the settings and compiles the scene; warnings go to stderr.
@@ -303,6 +325,7 @@ pub fn prepare(options: &Options, desc: &SceneDesc) -> Result<Job, Error> {
         time,
         adaptive,
         features: false,
+        pass_seconds: None,
     };
     if settings.spp == 0 {
         return Err(Error::msg("spp must be at least 1"));
@@ -371,7 +394,7 @@ pub fn prepare(options: &Options, desc: &SceneDesc) -> Result<Job, Error> {
     if scene.default_environment {
         eprintln!("fastpt: note: {obj}: the scene has no light; using a uniform white environment");
     }
-    Ok(Job { scene, camera, settings, aovs, denoise })
+    Ok(Job { scene, camera, settings, aovs, denoise, sources: desc.sources.clone() })
 }
 
 /// The most pixels an image may have (8K UHD fits): a render takes about 450 bytes per pixel.
@@ -469,14 +492,23 @@ fn run(options: &Options) -> Result<(), Error> {
         return Ok(());
     }
     let scene_path = options.scene.as_ref().ok_or_else(|| Error::msg("no scene given"))?;
-    let output = options.output.clone().unwrap_or_else(|| {
-        PathBuf::from(scene_path.file_stem().unwrap_or_default()).with_extension("exr")
-    });
-    film::check_writable(&output)?;
-    let (job, backend, setup) = load_job(options)?;
+    // A shard's product is its state; it writes an image only when asked to.
+    let output = match (&options.output, &options.samples) {
+        (Some(output), _) => Some(output.clone()),
+        (None, None) => Some(PathBuf::from(scene_path.file_stem().unwrap_or_default()).with_extension("exr")),
+        (None, Some(_)) => None,
+    };
+    if let Some(output) = &output {
+        film::check_writable(output)?;
+    }
+    let (mut job, backend, setup) = load_job(options)?;
+    let plan = crate::shard::plan(options, &mut job)?;
     let pixels = job.camera.width as u64 * job.camera.height as u64;
     let bar = progress::Bar::new(&job.settings, pixels, !options.quiet && std::io::stderr().is_terminal());
-    let (mut film, stats) = integrator::render(&job.scene, &job.camera, backend.as_ref(), &job.settings, &|event| bar.update(event))?;
+    let (mut film, stats) = match plan {
+        Some(plan) => crate::shard::render(plan, &job, backend.as_ref(), &|event| bar.update(event))?,
+        None => integrator::render(&job.scene, &job.camera, backend.as_ref(), &job.settings, &|event| bar.update(event))?,
+    };
     bar.finish();
     let denoise = match job.denoise {
         Some(quality) => {
@@ -487,7 +519,9 @@ fn run(options: &Options) -> Result<(), Error> {
         }
         None => String::new(),
     };
-    film::write(&film, &output, options.exposure, &job.aovs)?;
+    if let Some(output) = &output {
+        film::write(&film, output, options.exposure, &job.aovs)?;
+    }
     println!(
         "{} (load {:.3} s, build {:.3} s, render {:.3} s{denoise}, {})",
         summary(&film, &stats),
@@ -526,6 +560,7 @@ pub fn main() -> i32 {
         Some(Command::Bench { rays, rounds, render }) => bench(render, *rays, *rounds),
         Some(Command::Compare(args)) => return crate::compare::main(args),
         Some(Command::Converge(args)) => return crate::converge::main(args),
+        Some(Command::Merge(args)) => crate::merge::run(args),
         None => run(&cli.render),
     };
     match result {

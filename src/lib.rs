@@ -16,12 +16,15 @@ pub mod geometry;
 pub mod integrator;
 pub mod light;
 pub mod material;
+pub mod merge;
 pub mod plot;
 pub mod preset;
 pub mod progress;
 pub mod sampler;
 pub mod sampling;
 pub mod scene;
+pub mod shard;
+pub mod state;
 // Statistical test support: for this crate's tests and, through the `testing` feature that
 // the dev-dependency on itself turns on, for tests/. Not part of the product's API.
 #[cfg(any(test, feature = "testing"))]

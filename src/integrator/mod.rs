@@ -49,6 +49,9 @@ pub struct RenderSettings {
     pub adaptive: Option<Adaptive>,
     /// Record each path's `wavefront::PathFeatures` (albedo, normal, depth) for the film.
     pub features: bool,
+    /// The longest a uniform pass may be planned to take, in seconds, so that checkpoints
+    /// between passes (`--checkpoint`) come at least this often.
+    pub pass_seconds: Option<f64>,
 }
 
 impl Default for RenderSettings {
@@ -64,6 +67,7 @@ impl Default for RenderSettings {
             time: None,
             adaptive: None,
             features: false,
+            pass_seconds: None,
         }
     }
 }
@@ -312,6 +316,11 @@ fn next_pass(
             vec![wanted.min(settings.spp.saturating_sub(n)); film.pixels.len()]
         }
     };
+    if let (Some(limit), Some(seconds), None) = (settings.pass_seconds, sample_seconds, &settings.adaptive) {
+        // At least one sample per pixel, so the render always gets on.
+        let fits = ((limit / seconds / film.pixels.len() as f64) as u32).max(1);
+        counts.iter_mut().for_each(|c| *c = (*c).min(fits));
+    }
     let work: u64 = counts.iter().map(|&c| c as u64).sum();
     if work == 0 {
         return None;
@@ -460,7 +469,7 @@ fn render_tile(wave: &mut Wavefront, pixels: &[(u32, u32)], sums: &mut [PixelSum
     let most = counts.iter().copied().max().unwrap_or(0);
     let paths: Vec<(u32, u32)> = (0..most)
         .flat_map(|s| counts.iter().enumerate().filter(move |(_, &c)| s < c).map(move |(slot, _)| (slot as u32, s)))
-        .map(|(slot, s)| (slot, sums[slot as usize].count() + s))
+        .map(|(slot, s)| (slot, sums[slot as usize].next_index() + s))
         .collect();
     let mut non_finite = 0;
     for wave_paths in paths.chunks(WAVEFRONT_PATHS as usize) {
@@ -483,8 +492,8 @@ mod tests {
 
     /// A tile's per-pixel sums, as bits.
     fn bits(sums: &[PixelSums]) -> Vec<u64> {
-        let b = |m: &crate::film::Moments| [m.sum.to_array(), m.sum_sq.to_array()].concat().into_iter().map(f64::to_bits);
-        sums.iter().flat_map(|s| b(&s.decision).chain(b(&s.estimate))).collect()
+        let b = |m: crate::film::Moments| [m.sum.to_array(), m.sum_sq.to_array()].concat().into_iter().map(f64::to_bits);
+        sums.iter().flat_map(|s| b(s.decision.moments()).chain(b(s.estimate.moments()))).collect()
     }
 
     /// A pixel of `n` samples whose decision buffer alternates `mean ± spread` (per-sample

@@ -33,6 +33,9 @@ pub struct SceneDesc {
     pub file: SceneFile,
     /// Where `file` came from; `None` when there was no scene file.
     pub file_path: Option<PathBuf>,
+    /// Every file the scene was read from, in the order read: the scene file, the OBJ, its
+    /// MTLs and textures (render states hash their contents).
+    pub sources: Vec<PathBuf>,
 }
 
 /// Loads `path`: an OBJ (with `<name>.toml` beside it if present) or a `.toml` naming its OBJ.
@@ -57,10 +60,13 @@ fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>) -> Res
     check_obj(obj_path, &text)?;
     let dir = obj_path.parent().unwrap_or(Path::new("")).to_path_buf();
     let mtl_error: RefCell<Option<Error>> = RefCell::new(None);
+    let mut sources: Vec<PathBuf> = file_path.iter().cloned().chain([obj_path.to_path_buf()]).collect();
+    let mtl_paths: RefCell<Vec<PathBuf>> = RefCell::new(Vec::new());
     let options = tobj::LoadOptions { single_index: true, triangulate: true, ignore_points: true, ignore_lines: true };
     let loaded = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         tobj::load_obj_buf(&mut text.as_bytes(), &options, |name| {
             let mtl_path = dir.join(name);
+            mtl_paths.borrow_mut().push(mtl_path.clone());
             let result = std::fs::read_to_string(&mtl_path)
                 .map_err(|e| Error::at(&mtl_path, format!("cannot read MTL (named by {}): {e}", obj_path.display())))
                 .and_then(|t| mtl::parse(&mtl_path, &t));
@@ -79,11 +85,15 @@ fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>) -> Res
     }
     let (models, materials) = loaded.map_err(|e| Error::at(obj_path, format!("malformed OBJ: {e}")))?;
     let materials = materials.map_err(|e| Error::at(obj_path, format!("bad material library: {e}")))?;
+    sources.extend(mtl_paths.into_inner());
     let materials = materials
         .into_iter()
         .map(|m| {
             let diffuse_texture = match &m.diffuse_texture {
-                Some(name) => Some(Arc::new(ImageTexture::load(&dir.join(name))?)),
+                Some(name) => {
+                    sources.push(dir.join(name));
+                    Some(Arc::new(ImageTexture::load(&dir.join(name))?))
+                }
                 None => None,
             };
             Ok(MaterialDesc { mtl: m, diffuse_texture })
@@ -102,6 +112,7 @@ fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>) -> Res
         materials,
         file,
         file_path,
+        sources,
     };
     let default_material = desc.materials.len() as u32;
     for model in &models {

@@ -1,0 +1,318 @@
+//! Render states (`.fpst` files): a render's per-pixel sums on disk, so that shards of one
+//! render (`--samples A..B`) made anywhere merge into the image one render gives, bit for bit
+//! (`fastpt merge`), and so that a render can be continued (`--resume`). The sums are exact
+//! (`film::ExactSum`), so merging is addition in any order.
+//!
+//! The layout, all integers little-endian (the README's "Render state format" repeats it):
+//!
+//! | offset | bytes | field |
+//! |---|---|---|
+//! | 0 | 8 | magic `FPSTATE` and a zero byte |
+//! | 8 | 4 | format version, `VERSION` |
+//! | 12 | 4 + 4 | image width, height |
+//! | 20 | 4 + 4 | sample range A, B: the state holds sample indices A to B − 1 of every pixel |
+//! | 28 | 8 | seed |
+//! | 36 | 16 | image hash (`ImageHash`) |
+//! | 52 | 304 per pixel | pixels, row-major from the top left (below) |
+//! | end − 8 | 8 | FNV-1a 64 of every byte before it |
+//!
+//! A pixel is its decision buffer, then its estimate buffer (`film::DECISION_EVERY`), each a
+//! sample count (u32) followed by the exact sums of R, G, B and then of R², G², B², each sum
+//! 24 bytes (`film::ExactSum`: a 192-bit two's complement integer in units of 2^-64, low limb
+//! first); then the rays its samples traced (u64).
+
+use crate::error::Error;
+use crate::film::{Accumulator, Buffer, ExactSum, PixelSums, DECISION_EVERY};
+use std::io::Read;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+pub const MAGIC: [u8; 8] = *b"FPSTATE\0";
+/// The format version this fastpt writes and reads; any other is refused, never guessed at.
+pub const VERSION: u32 = 1;
+const HEADER_BYTES: usize = 52;
+const BUFFER_BYTES: usize = 4 + 6 * 24;
+const PIXEL_BYTES: usize = 2 * BUFFER_BYTES + 8;
+const CHECKSUM_BYTES: usize = 8;
+
+/// What a state's samples are of: its image, its sample range and what made it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Header {
+    pub width: u32,
+    pub height: u32,
+    pub samples: Range<u32>,
+    pub seed: u64,
+    /// `ImageHash` of everything else that changes the image.
+    pub hash: u128,
+}
+
+impl Header {
+    fn file_bytes(&self) -> u64 {
+        HEADER_BYTES as u64 + PIXEL_BYTES as u64 * self.width as u64 * self.height as u64 + CHECKSUM_BYTES as u64
+    }
+}
+
+/// Sample indices in `samples` that go to the decision buffer (those ≡ 0 mod DECISION_EVERY).
+pub fn decision_samples(samples: &Range<u32>) -> u32 {
+    let every = DECISION_EVERY as u64;
+    (samples.end as u64).div_ceil(every) as u32 - (samples.start as u64).div_ceil(every) as u32
+}
+
+/// FNV-1a, 64-bit: the state file's checksum against truncation and corruption.
+struct Fnv64(u64);
+
+impl Fnv64 {
+    fn new() -> Fnv64 {
+        Fnv64(0xcbf2_9ce4_8422_2325)
+    }
+
+    fn update(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0 ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+}
+
+/// FNV-1a, 128-bit, over the contents of every scene file and a description of the resolved
+/// camera, lights and settings: two renders with the same hash, seed and size draw the same
+/// samples, so their states may be merged.
+pub struct ImageHash(u128);
+
+impl ImageHash {
+    pub fn new() -> ImageHash {
+        ImageHash(0x6c62_272e_07bb_0142_62b8_2175_6295_c58d)
+    }
+
+    /// Adds `bytes`, prefixed by their length so that no two sequences of parts collide.
+    pub fn update(&mut self, bytes: &[u8]) {
+        for &b in (bytes.len() as u64).to_le_bytes().iter().chain(bytes) {
+            self.0 = (self.0 ^ b as u128).wrapping_mul(0x0000_0000_0100_0000_0000_0000_0000_013b);
+        }
+    }
+
+    /// Adds the contents of each file.
+    pub fn update_files(&mut self, files: &[PathBuf]) -> Result<(), Error> {
+        for file in files {
+            let bytes = std::fs::read(file).map_err(|e| Error::at(file, format!("cannot read to hash it: {e}")))?;
+            self.update(&bytes);
+        }
+        Ok(())
+    }
+
+    pub fn finish(&self) -> u128 {
+        self.0
+    }
+}
+
+impl Default for ImageHash {
+    fn default() -> Self {
+        ImageHash::new()
+    }
+}
+
+/// Writes `film`'s sums with `header` to `path` atomically. Every pixel must hold exactly
+/// the header's samples.
+pub fn write(path: &Path, header: &Header, film: &Accumulator) -> Result<(), Error> {
+    assert_eq!((film.width, film.height), (header.width, header.height), "the header describes the film");
+    let mut bytes = Vec::with_capacity(header.file_bytes() as usize);
+    bytes.extend_from_slice(&MAGIC);
+    for v in [VERSION, header.width, header.height, header.samples.start, header.samples.end] {
+        bytes.extend_from_slice(&v.to_le_bytes());
+    }
+    bytes.extend_from_slice(&header.seed.to_le_bytes());
+    bytes.extend_from_slice(&header.hash.to_le_bytes());
+    for p in &film.pixels {
+        for buffer in [&p.decision, &p.estimate] {
+            bytes.extend_from_slice(&buffer.count.to_le_bytes());
+            for sum in buffer.sum.iter().chain(&buffer.sum_sq) {
+                sum.0.iter().for_each(|limb| bytes.extend_from_slice(&limb.to_le_bytes()));
+            }
+        }
+        bytes.extend_from_slice(&p.rays.to_le_bytes());
+    }
+    let mut checksum = Fnv64::new();
+    checksum.update(&bytes);
+    bytes.extend_from_slice(&checksum.0.to_le_bytes());
+    debug_assert_eq!(bytes.len() as u64, header.file_bytes());
+    crate::film::write_atomically(path, |temp| std::fs::write(temp, &bytes).map_err(|e| e.to_string()))
+}
+
+fn u32_at(bytes: &[u8], at: usize) -> u32 {
+    u32::from_le_bytes(bytes[at..at + 4].try_into().expect("4 bytes"))
+}
+
+fn u64_at(bytes: &[u8], at: usize) -> u64 {
+    u64::from_le_bytes(bytes[at..at + 8].try_into().expect("8 bytes"))
+}
+
+/// Parses and checks a header, against the file's length too.
+fn parse_header(path: &Path, bytes: &[u8], file_len: u64) -> Result<Header, Error> {
+    let bad = |problem: String| Err(Error::at(path, problem));
+    if bytes.len() < MAGIC.len() || bytes[..MAGIC.len()] != MAGIC {
+        return bad("not a fastpt render state (no FPSTATE magic)".into());
+    }
+    if bytes.len() < 12 {
+        return bad(format!("truncated render state: {file_len} bytes, shorter than its header"));
+    }
+    let version = u32_at(bytes, 8);
+    if version != VERSION {
+        return bad(format!("render state format version {version}, but this fastpt reads version {VERSION} only: render it again with this version"));
+    }
+    if bytes.len() < HEADER_BYTES {
+        return bad(format!("truncated render state: {file_len} bytes, shorter than its header"));
+    }
+    let header = Header {
+        width: u32_at(bytes, 12),
+        height: u32_at(bytes, 16),
+        samples: u32_at(bytes, 20)..u32_at(bytes, 24),
+        seed: u64_at(bytes, 28),
+        hash: u128::from_le_bytes(bytes[36..52].try_into().expect("16 bytes")),
+    };
+    if header.width == 0 || header.height == 0 || header.width as u64 * header.height as u64 > crate::cli::MAX_PIXELS {
+        return bad(format!("corrupt render state: image size {}x{}", header.width, header.height));
+    }
+    if header.samples.is_empty() {
+        return bad(format!("corrupt render state: empty sample range {}..{}", header.samples.start, header.samples.end));
+    }
+    let expected = header.file_bytes();
+    if file_len < expected {
+        return bad(format!("truncated render state: {file_len} bytes of {expected}"));
+    }
+    if file_len > expected {
+        return bad(format!("corrupt render state: {file_len} bytes, {expected} expected for {}x{}", header.width, header.height));
+    }
+    Ok(header)
+}
+
+fn open(path: &Path) -> Result<(std::fs::File, u64), Error> {
+    let file = std::fs::File::open(path).map_err(|e| Error::at(path, format!("cannot read render state: {e}")))?;
+    let len = file.metadata().map_err(|e| Error::at(path, format!("cannot read render state: {e}")))?.len();
+    Ok((file, len))
+}
+
+fn read_up_to(path: &Path, file: &mut std::fs::File, len: usize) -> Result<Vec<u8>, Error> {
+    let mut bytes = Vec::with_capacity(len);
+    file.take(len as u64).read_to_end(&mut bytes).map_err(|e| Error::at(path, format!("cannot read render state: {e}")))?;
+    Ok(bytes)
+}
+
+/// Reads and checks the header of the state at `path` (and that the file has the length it
+/// implies), without reading its pixels.
+pub fn read_header(path: &Path) -> Result<Header, Error> {
+    let (mut file, len) = open(path)?;
+    parse_header(path, &read_up_to(path, &mut file, HEADER_BYTES)?, len)
+}
+
+/// Reads the state at `path`, checking everything: magic, version, size, length, checksum
+/// and that every pixel holds exactly the header's samples. Nothing is allocated before the
+/// file's length has been checked against the header.
+pub fn read(path: &Path) -> Result<(Header, Accumulator), Error> {
+    let (mut file, len) = open(path)?;
+    let head = read_up_to(path, &mut file, HEADER_BYTES)?;
+    let header = parse_header(path, &head, len)?;
+    let mut bytes = head;
+    bytes.extend(read_up_to(path, &mut file, (len - HEADER_BYTES as u64) as usize)?);
+    if bytes.len() as u64 != len {
+        return Err(Error::at(path, format!("truncated render state: {} bytes read of {len}", bytes.len())));
+    }
+    let (body, stored) = bytes.split_at(bytes.len() - CHECKSUM_BYTES);
+    let mut checksum = Fnv64::new();
+    checksum.update(body);
+    if checksum.0 != u64::from_le_bytes(stored.try_into().expect("8 bytes")) {
+        return Err(Error::at(path, "corrupt render state: checksum mismatch"));
+    }
+    let (count, decision) = (header.samples.len() as u32, decision_samples(&header.samples));
+    let mut film = Accumulator::new(header.width, header.height);
+    for (i, (p, record)) in film.pixels.iter_mut().zip(body[HEADER_BYTES..].chunks_exact(PIXEL_BYTES)).enumerate() {
+        let buffer = |at: usize| Buffer {
+            count: u32_at(record, at),
+            sum: std::array::from_fn(|c| exact_at(record, at + 4 + 24 * c)),
+            sum_sq: std::array::from_fn(|c| exact_at(record, at + 4 + 72 + 24 * c)),
+            ..Buffer::default()
+        };
+        *p = PixelSums { first: header.samples.start, decision: buffer(0), estimate: buffer(BUFFER_BYTES), rays: u64_at(record, 2 * BUFFER_BYTES) };
+        if p.decision.count != decision || p.estimate.count != count - decision {
+            let (x, y) = (i % header.width as usize, i / header.width as usize);
+            return Err(Error::at(
+                path,
+                format!("corrupt render state: pixel ({x}, {y}) holds {} + {} samples, not the {decision} + {} of samples {}..{}", p.decision.count, p.estimate.count, count - decision, header.samples.start, header.samples.end),
+            ));
+        }
+    }
+    Ok((header, film))
+}
+
+fn exact_at(record: &[u8], at: usize) -> ExactSum {
+    ExactSum(std::array::from_fn(|limb| u64_at(record, at + 8 * limb)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Vec3A;
+
+    fn film(first: u32, samples: u32) -> Accumulator {
+        let mut film = Accumulator::new(3, 2);
+        for (i, p) in film.pixels.iter_mut().enumerate() {
+            p.first = first;
+            for s in 0..samples {
+                p.add(Vec3A::new(i as f32 * 0.3 + s as f32, 1e-9 * s as f32, 7.0e5), 3);
+            }
+        }
+        film
+    }
+
+    #[test]
+    fn a_state_round_trips_and_any_damage_is_refused() {
+        let dir = std::env::temp_dir().join(format!("fastpt-state-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("a.fpst");
+        let header = Header { width: 3, height: 2, samples: 5..12, seed: 9, hash: 0x0123_4567_89ab_cdef_0011_2233_4455_6677 };
+        let original = film(5, 7);
+        write(&path, &header, &original).unwrap();
+        let (read_header, read_film) = read(&path).unwrap();
+        assert_eq!(read_header, header);
+        // The sums the state keeps; cubes and fourth powers (adaptive sampling's) it does not.
+        for (a, b) in original.pixels.iter().zip(&read_film.pixels) {
+            assert_eq!((a.first, a.rays, a.decision.count, a.decision.sum, a.decision.sum_sq), (b.first, b.rays, b.decision.count, b.decision.sum, b.decision.sum_sq));
+            assert_eq!((a.estimate.count, a.estimate.sum, a.estimate.sum_sq), (b.estimate.count, b.estimate.sum, b.estimate.sum_sq));
+        }
+        let good = std::fs::read(&path).unwrap();
+        let damaged = dir.join("b.fpst");
+        let refusal = |bytes: &[u8]| {
+            std::fs::write(&damaged, bytes).unwrap();
+            read(&damaged).expect_err("damaged states are refused").to_string()
+        };
+        assert!(refusal(&good[..good.len() - 1]).contains("truncated render state"));
+        assert!(refusal(&good[..30]).contains("truncated render state"));
+        assert!(refusal(&[good.as_slice(), b"x"].concat()).contains("expected for 3x2"));
+        let mut flipped = good.clone();
+        flipped[HEADER_BYTES + 40] ^= 1;
+        assert!(refusal(&flipped).contains("checksum mismatch"));
+        let mut version = good.clone();
+        version[8] = 2;
+        assert!(refusal(&version).contains("format version 2, but this fastpt reads version 1"));
+        assert!(refusal(b"P6 3 2 255").contains("not a fastpt render state"));
+        // A huge size in the header is refused from the header, before anything is allocated.
+        let mut huge = good.clone();
+        huge[12..16].copy_from_slice(&u32::MAX.to_le_bytes());
+        assert!(refusal(&huge).contains("image size 4294967295x2"));
+        huge[12..16].copy_from_slice(&4096u32.to_le_bytes());
+        assert!(refusal(&huge).contains("truncated render state"), "a size the file is too short for");
+        // A pixel whose count disagrees with the header, with a valid checksum.
+        let mut miscounted = good[..good.len() - CHECKSUM_BYTES].to_vec();
+        miscounted[HEADER_BYTES + PIXEL_BYTES] += 1;
+        let mut checksum = Fnv64::new();
+        checksum.update(&miscounted);
+        miscounted.extend_from_slice(&checksum.0.to_le_bytes());
+        assert!(refusal(&miscounted).contains("pixel (1, 0) holds 2 + 6 samples, not the 1 + 6 of samples 5..12"), "{}", refusal(&miscounted));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn decision_samples_count_the_multiples_of_the_decision_period() {
+        for (a, b) in [(0, 1), (0, 16), (1, 4), (1, 5), (3, 9), (16, 33), (5, 12)] {
+            assert_eq!(decision_samples(&(a..b)), (a..b).filter(|i| i % DECISION_EVERY == 0).count() as u32, "{a}..{b}");
+        }
+    }
+}
