@@ -397,7 +397,7 @@ pub fn prepare(options: &Options, desc: &SceneDesc) -> Result<Job, Error> {
     Ok(Job { scene, camera, settings, aovs, denoise, sources: desc.sources.clone() })
 }
 
-/// The most pixels an image may have (8K UHD fits): a render takes about 450 bytes per pixel.
+/// The most pixels an image may have (8K UHD fits): a render takes about 950 bytes per pixel.
 pub const MAX_PIXELS: u64 = 1 << 25;
 
 /// What to blame for a bad setting: the flags if any was given, else the scene file.
