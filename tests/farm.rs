@@ -82,20 +82,29 @@ fn a_killed_render_resumes_from_its_last_checkpoint() {
     let dir = temp_dir("farm-killed");
     let scene = scene_path("cornell-box/cornell-box.obj");
     let state = dir.join("all.fpst");
+    /// Killed however the test ends.
+    struct Killed(std::process::Child);
+    impl Drop for Killed {
+        fn drop(&mut self) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
     // Far more samples than it gets to before it is killed.
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_fastpt"))
-        .arg(&scene)
-        .args(["--width", "16", "--height", "16", "-q", "--spp", "1000000", "--checkpoint", "0.05", "--state", path(&state), "-o", path(&dir.join("never.exr"))])
-        .spawn()
-        .unwrap();
-    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    let mut child = Killed(
+        std::process::Command::new(env!("CARGO_BIN_EXE_fastpt"))
+            .arg(&scene)
+            .args(["--width", "16", "--height", "16", "-q", "--spp", "1000000", "--checkpoint", "0.05", "--state", path(&state), "-o", path(&dir.join("never.exr"))])
+            .spawn()
+            .unwrap(),
+    );
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
     while !state.exists() {
-        assert!(std::time::Instant::now() < deadline, "no checkpoint within 60 s");
-        assert!(child.try_wait().unwrap().is_none(), "the render ended before its first checkpoint");
+        assert!(std::time::Instant::now() < deadline, "no checkpoint within 30 s");
+        assert!(child.0.try_wait().unwrap().is_none(), "the render ended before its first checkpoint");
         std::thread::sleep(std::time::Duration::from_millis(5));
     }
-    child.kill().unwrap();
-    child.wait().unwrap();
+    drop(child);
     let reached = fastpt::state::read_header(&state).unwrap().samples;
     assert!(reached.start == 0 && reached.end < 1_000_000, "{reached:?}");
     let spp = (reached.end + 8).to_string();
