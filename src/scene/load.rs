@@ -33,6 +33,9 @@ pub struct SceneDesc {
     pub file: SceneFile,
     /// Where `file` came from; `None` when there was no scene file.
     pub file_path: Option<PathBuf>,
+    /// Every file the scene was read from, in the order read: the scene file, the OBJ, its
+    /// MTLs and textures (render states hash their contents).
+    pub sources: Vec<PathBuf>,
 }
 
 /// Loads `path`: an OBJ (with `<name>.toml` beside it if present) or a `.toml` naming its OBJ.
@@ -55,18 +58,23 @@ pub fn load(path: &Path) -> Result<SceneDesc, Error> {
 fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>) -> Result<SceneDesc, Error> {
     let text = std::fs::read_to_string(obj_path).map_err(|e| Error::at(obj_path, format!("cannot read OBJ: {e}")))?;
     let dir = obj_path.parent().unwrap_or(Path::new("")).to_path_buf();
+    let mut sources: Vec<PathBuf> = file_path.iter().cloned().chain([obj_path.to_path_buf()]).collect();
     // The check and tobj's parse each read the whole text, so they run side by side (on the
     // 10⁷-triangle sphere, load took 12.3 s one after the other); the check's error, which
     // names the line, wins when both fail.
     let (checked, loaded) = rayon::join(|| check_obj(obj_path, &text), || parse_obj(obj_path, &text, &dir));
     checked?;
-    let (models, materials) = loaded?;
+    let (models, materials, mtl_paths) = loaded?;
     let materials = materials.map_err(|e| Error::at(obj_path, format!("bad material library: {e}")))?;
+    sources.extend(mtl_paths);
     let materials = materials
         .into_iter()
         .map(|m| {
             let diffuse_texture = match &m.diffuse_texture {
-                Some(name) => Some(Arc::new(ImageTexture::load(&dir.join(name))?)),
+                Some(name) => {
+                    sources.push(dir.join(name));
+                    Some(Arc::new(ImageTexture::load(&dir.join(name))?))
+                }
                 None => None,
             };
             Ok(MaterialDesc { mtl: m, diffuse_texture })
@@ -85,6 +93,7 @@ fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>) -> Res
         materials,
         file,
         file_path,
+        sources,
     };
     let default_material = desc.materials.len() as u32;
     for model in &models {
@@ -118,13 +127,18 @@ fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>) -> Res
     Ok(desc)
 }
 
+/// The material libraries' results and the paths of the libraries read, in order.
+type Parsed = (Vec<tobj::Model>, Result<Vec<tobj::Material>, tobj::LoadError>, Vec<PathBuf>);
+
 /// tobj's parse of `text`, its material libraries read from `dir` through `mtl::parse`.
-fn parse_obj(obj_path: &Path, text: &str, dir: &Path) -> Result<(Vec<tobj::Model>, Result<Vec<tobj::Material>, tobj::LoadError>), Error> {
+fn parse_obj(obj_path: &Path, text: &str, dir: &Path) -> Result<Parsed, Error> {
     let mtl_error: RefCell<Option<Error>> = RefCell::new(None);
+    let mtl_paths: RefCell<Vec<PathBuf>> = RefCell::new(Vec::new());
     let options = tobj::LoadOptions { single_index: true, triangulate: true, ignore_points: true, ignore_lines: true };
     let loaded = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         tobj::load_obj_buf(&mut text.as_bytes(), &options, |name| {
             let mtl_path = dir.join(name);
+            mtl_paths.borrow_mut().push(mtl_path.clone());
             let result = std::fs::read_to_string(&mtl_path)
                 .map_err(|e| Error::at(&mtl_path, format!("cannot read MTL (named by {}): {e}", obj_path.display())))
                 .and_then(|t| mtl::parse(&mtl_path, &t));
@@ -141,7 +155,8 @@ fn parse_obj(obj_path: &Path, text: &str, dir: &Path) -> Result<(Vec<tobj::Model
     if let Some(e) = mtl_error.into_inner() {
         return Err(e);
     }
-    loaded.map_err(|e| Error::at(obj_path, format!("malformed OBJ: {e}")))
+    let (models, materials) = loaded.map_err(|e| Error::at(obj_path, format!("malformed OBJ: {e}")))?;
+    Ok((models, materials, mtl_paths.into_inner()))
 }
 
 /// Checks the statements fastpt renders, so that bad data gets its line number: vertex data
