@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{icosphere, image_mean, render_bvh, temp_dir};
+use common::{furnace_scene, icosphere, image_mean, render_bvh, temp_dir};
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
@@ -15,34 +15,7 @@ fn furnace(rho: f32, le: f32, name: &str) -> PathBuf {
 
 /// The furnace with walls of MTL material `wall` (from `mtl`) and `extra` OBJ lines after it.
 fn furnace_with(mtl: &str, extra: &str, name: &str) -> PathBuf {
-    let dir = temp_dir(name);
-    let mut obj = String::from("mtllib f.mtl\nusemtl wall\n");
-    let mut v = 0;
-    // Each face: origin corner, two edge vectors (wound so the normal points inwards).
-    let faces: [([f32; 3], [f32; 3], [f32; 3]); 6] = [
-        ([-1.0, -1.0, -1.0], [0.0, 2.0, 0.0], [0.0, 0.0, 2.0]),
-        ([1.0, -1.0, -1.0], [0.0, 0.0, 2.0], [0.0, 2.0, 0.0]),
-        ([-1.0, -1.0, -1.0], [0.0, 0.0, 2.0], [2.0, 0.0, 0.0]),
-        ([-1.0, 1.0, -1.0], [2.0, 0.0, 0.0], [0.0, 0.0, 2.0]),
-        ([-1.0, -1.0, -1.0], [2.0, 0.0, 0.0], [0.0, 2.0, 0.0]),
-        ([-1.0, -1.0, 1.0], [0.0, 2.0, 0.0], [2.0, 0.0, 0.0]),
-    ];
-    for (o, a, b) in faces {
-        let at = |s: f32, t: f32| [0, 1, 2].map(|i| o[i] + s * a[i] + t * b[i]);
-        let corners = [at(0.0, 0.0), at(1.0, 0.0), at(1.0, 1.0), at(0.0, 1.0)];
-        let centre = at(0.3, 0.8);
-        for p in corners.iter().chain(std::iter::once(&centre)) {
-            writeln!(obj, "v {} {} {}", p[0], p[1], p[2]).unwrap();
-        }
-        for k in 0..4 {
-            writeln!(obj, "f {} {} {}", v + 5, v + 1 + k, v + 1 + (k + 1) % 4).unwrap();
-        }
-        v += 5;
-    }
-    obj.push_str(extra);
-    std::fs::write(dir.join("f.obj"), obj).unwrap();
-    std::fs::write(dir.join("f.mtl"), mtl).unwrap();
-    dir.join("f.obj")
+    furnace_scene(&temp_dir(name), mtl, extra, 1.0, 0.0, 0)
 }
 
 fn expected(rho: f64, le: f64, depth: Option<u32>) -> f64 {

@@ -14,6 +14,9 @@ use crate::light::{Light, LightCollection, LightSelect};
 use crate::material::Material;
 use glam::{Vec2, Vec3A};
 
+/// See `Scene::precision_warning`.
+pub const FAR_LIMIT: f32 = 1000.0;
+
 pub struct Scene {
     pub positions: Vec<Vec3A>,
     pub triangles: Vec<[u32; 3]>,
@@ -121,6 +124,28 @@ impl Scene {
             skipped_triangles,
             default_environment,
         }
+    }
+
+    /// A warning when the scene (or the camera at `eye`) lies so far from the origin, for its
+    /// size, that f32 rounding can show: vertices round to half an ulp of their coordinates
+    /// and ray origins move off the surface by their error bound plus an ulp or two, about
+    /// (γ(7) + 2ε)·|p|. Past `FAR_LIMIT` times the scene's diagonal that is more than 7·10⁻⁴
+    /// of its size, and light leaks at edges and corners (measured: a furnace 3·10⁴ times
+    /// its size away lost 0.6% of its energy, the Cornell box at 10⁴ times went wrong at
+    /// 32² and 64 spp; at 10³ times neither did).
+    pub fn precision_warning(&self, eye: Vec3A) -> Option<String> {
+        let size = (self.bounds.1 - self.bounds.0).length();
+        let distance = self.bounds.0.abs().max(self.bounds.1.abs()).max(eye.abs()).max_element();
+        if !(distance > FAR_LIMIT * size) {
+            return None;
+        }
+        Some(format!(
+            "the scene is {distance:.3e} from the origin, {:.0} times its size ({size:.3e}): f32 precision moves ray origins by up to {:.1e} there, \
+             so light may leak at edges and corners from {:.3e} ({FAR_LIMIT} times its size) on; move the scene nearer the origin",
+            distance / size,
+            (crate::geometry::gamma(7) + 2.0 * f32::EPSILON) * distance,
+            FAR_LIMIT * size,
+        ))
     }
 
     pub fn mesh(&self) -> Mesh<'_> {

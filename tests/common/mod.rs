@@ -154,3 +154,93 @@ impl Reference {
         Reference { width: w, mean, stderr }
     }
 }
+
+/// Means of `block`×`block` pixel blocks (row-major over the image), each per channel with its
+/// standard error from the per-pixel variances of the mean.
+pub fn block_means(film: &Film, block: u32) -> Vec<[(f64, f64); 3]> {
+    let (w, h) = (film.width, film.height);
+    let mut out = Vec::new();
+    for by in (0..h).step_by(block as usize) {
+        for bx in (0..w).step_by(block as usize) {
+            let pixels: Vec<usize> = (by..(by + block).min(h)).flat_map(|y| (bx..(bx + block).min(w)).map(move |x| (y * w + x) as usize)).collect();
+            let n = pixels.len() as f64;
+            out.push([0, 1, 2].map(|c| {
+                let mean = pixels.iter().map(|&i| film.mean[i][c] as f64).sum::<f64>() / n;
+                let var = pixels.iter().map(|&i| film.variance_of_mean[i][c] as f64).sum::<f64>() / (n * n);
+                (mean, var.sqrt())
+            }));
+        }
+    }
+    out
+}
+
+/// The largest |z| of the block means of two independent renders (different seeds), and the
+/// Šidák-corrected |z| bound for family-wise level `alpha` over all blocks and channels.
+pub fn block_z(a: &Film, b: &Film, block: u32, alpha: f64) -> (f64, f64) {
+    let (ma, mb) = (block_means(a, block), block_means(b, block));
+    let worst = ma
+        .iter()
+        .zip(&mb)
+        .flat_map(|(x, y)| (0..3).map(move |c| (x[c].0 - y[c].0) / x[c].1.hypot(y[c].1)))
+        .fold(0.0f64, |m, z| if z.is_nan() { f64::INFINITY } else { m.max(z.abs()) });
+    (worst, z_bound(alpha, 3 * ma.len()))
+}
+
+/// The |z| a two-sided test at family-wise level `alpha` over `tests` tests needs (Šidák).
+pub fn z_bound(alpha: f64, tests: usize) -> f64 {
+    let per_test = fastpt::testing::sidak_alpha(alpha, tests);
+    // Bisection on the two-sided p-value, which falls as |z| grows.
+    let (mut lo, mut hi) = (0.0, 40.0);
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if fastpt::testing::two_sided_p_value(mid) > per_test { lo = mid } else { hi = mid }
+    }
+    hi
+}
+
+/// A closed cube [-1,1]³ facing inwards, placed at `scale`·p + `offset`, with material `wall`
+/// (from `mtl`) and `extra` OBJ lines after it. Each face is a fan of 4 triangles around an
+/// off-centre point, so the triangles' areas differ (power and uniform light selection then
+/// differ too); with `grid` > 0 each face is instead a `grid`×`grid` grid of quads.
+pub fn furnace_scene(dir: &Path, mtl: &str, extra: &str, scale: f64, offset: f64, grid: u32) -> PathBuf {
+    use std::fmt::Write as _;
+    let mut obj = String::from("mtllib f.mtl\nusemtl wall\n");
+    let mut v = 0;
+    // Each face: origin corner, two edge vectors (wound so the normal points inwards).
+    let faces: [([f64; 3], [f64; 3], [f64; 3]); 6] = [
+        ([-1.0, -1.0, -1.0], [0.0, 2.0, 0.0], [0.0, 0.0, 2.0]),
+        ([1.0, -1.0, -1.0], [0.0, 0.0, 2.0], [0.0, 2.0, 0.0]),
+        ([-1.0, -1.0, -1.0], [0.0, 0.0, 2.0], [2.0, 0.0, 0.0]),
+        ([-1.0, 1.0, -1.0], [2.0, 0.0, 0.0], [0.0, 0.0, 2.0]),
+        ([-1.0, -1.0, -1.0], [2.0, 0.0, 0.0], [0.0, 2.0, 0.0]),
+        ([-1.0, -1.0, 1.0], [0.0, 2.0, 0.0], [2.0, 0.0, 0.0]),
+    ];
+    for (o, a, b) in faces {
+        let at = |s: f64, t: f64| [0, 1, 2].map(|i| scale * (o[i] + s * a[i] + t * b[i]) + offset);
+        let mut vertex = |p: [f64; 3], obj: &mut String| {
+            writeln!(obj, "v {} {} {}", p[0], p[1], p[2]).unwrap();
+            v += 1;
+            v
+        };
+        if grid == 0 {
+            let corners = [at(0.0, 0.0), at(1.0, 0.0), at(1.0, 1.0), at(0.0, 1.0)].map(|p| vertex(p, &mut obj));
+            let centre = vertex(at(0.3, 0.8), &mut obj);
+            for k in 0..4 {
+                writeln!(obj, "f {} {} {}", centre, corners[k], corners[(k + 1) % 4]).unwrap();
+            }
+        } else {
+            let n = grid as usize + 1;
+            let ids: Vec<u32> = (0..n * n).map(|i| vertex(at((i % n) as f64 / grid as f64, (i / n) as f64 / grid as f64), &mut obj)).collect();
+            for j in 0..grid as usize {
+                for i in 0..grid as usize {
+                    let (a, b, c, d) = (ids[j * n + i], ids[j * n + i + 1], ids[(j + 1) * n + i + 1], ids[(j + 1) * n + i]);
+                    writeln!(obj, "f {a} {b} {c}\nf {a} {c} {d}").unwrap();
+                }
+            }
+        }
+    }
+    obj.push_str(extra);
+    std::fs::write(dir.join("f.obj"), obj).unwrap();
+    std::fs::write(dir.join("f.mtl"), mtl).unwrap();
+    dir.join("f.obj")
+}
