@@ -189,7 +189,7 @@ impl Accumulator {
             width: self.width,
             height: self.height,
             mean: moments.iter().map(|m| m.mean().as_vec3().into()).collect(),
-            variance_of_mean: moments.iter().zip(&variance).map(|(m, v)| (*v / m.count.max(1) as f64).as_vec3().into()).collect(),
+            variance_of_mean: moments.iter().zip(&variance).map(|(m, v)| *v / m.count.max(1) as f64).collect(),
             spp: self.pixels.iter().map(PixelSums::count).collect(),
             features: self.features.as_ref().map(|sums| Features {
                 albedo: sums.iter().map(|f| (f.albedo / f.count.max(1) as f64).as_vec3().into()).collect(),
@@ -238,8 +238,10 @@ pub struct Film {
     pub width: u32,
     pub height: u32,
     pub mean: Vec<Vec3A>,
-    /// Sample variance / sample count, per channel: the squared standard error of `mean`.
-    pub variance_of_mean: Vec<Vec3A>,
+    /// Sample variance / sample count, per channel: the squared standard error of `mean`. In
+    /// f64, since squares of f32 radiance leave f32's range (10⁻³⁰ squared is 0 in f32, 10³⁰
+    /// squared infinite).
+    pub variance_of_mean: Vec<DVec3>,
     /// Samples taken per pixel (for adaptive renders, the decision buffer's included).
     pub spp: Vec<u32>,
     pub features: Option<Features>,
@@ -337,7 +339,10 @@ fn write_exr(film: &Film, path: &Path, aovs: &[Aov]) -> Result<(), String> {
     }
     for aov in aovs {
         match aov {
-            Aov::Variance => channels.extend(rgb("stderr.", &film.variance_of_mean, f32::sqrt)),
+            Aov::Variance => {
+                let stderr: Vec<Vec3A> = film.variance_of_mean.iter().map(|v| v.map(f64::sqrt).as_vec3().into()).collect();
+                channels.extend(rgb("stderr.", &stderr, |v| v));
+            }
             // Exact in f32 up to 2^24 samples.
             Aov::Spp => channels.push(plane("spp.Y", film.spp.iter().map(|&n| n as f32).collect())),
             Aov::Albedo | Aov::Normal | Aov::Depth => {
@@ -466,7 +471,7 @@ mod tests {
 
     fn film() -> Film {
         let mean = vec![Vec3A::new(0.25, 1.5, 0.0), Vec3A::new(0.0, 0.5, 2.0), Vec3A::ONE, Vec3A::ZERO];
-        let variance_of_mean = vec![Vec3A::new(0.01, 0.04, 0.0), Vec3A::ZERO, Vec3A::splat(0.25), Vec3A::ONE];
+        let variance_of_mean = vec![DVec3::new(0.01, 0.04, 0.0), DVec3::ZERO, DVec3::splat(0.25), DVec3::ONE];
         Film { width: 2, height: 2, variance_of_mean, mean, spp: vec![1, 2, 3, 4000], features: None, noisy: None }
     }
 
@@ -511,7 +516,7 @@ mod tests {
         let mean = (0..n)
             .map(|i| if (i % width as usize / 64 + i / width as usize / 64) % 2 == 0 { Vec3A::ONE } else { Vec3A::splat((i as f32 * 0.37).sin()) })
             .collect();
-        let film = Film { width, height, variance_of_mean: vec![Vec3A::ZERO; n], mean, spp: vec![16; n], features: None, noisy: None };
+        let film = Film { width, height, variance_of_mean: vec![DVec3::ZERO; n], mean, spp: vec![16; n], features: None, noisy: None };
         let dir = std::env::temp_dir().join(format!("fastpt-film-bytes-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("a.exr");

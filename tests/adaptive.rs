@@ -109,7 +109,7 @@ fn stopping_early_does_not_bias_the_image() {
     let mut film = seeds[0].clone();
     for i in 0..film.mean.len() {
         film.mean[i] = seeds.iter().map(|f| f.mean[i]).sum::<Vec3A>() / 4.0;
-        film.variance_of_mean[i] = seeds.iter().map(|f| f.variance_of_mean[i]).sum::<Vec3A>() / 16.0;
+        film.variance_of_mean[i] = seeds.iter().map(|f| f.variance_of_mean[i]).sum::<glam::DVec3>() / 16.0;
     }
     let result = check(&film, &reference("cornell-box-128.exr"), false);
     eprintln!("cornell-box, target 0.3, 4 seeds: {result:?}");
