@@ -368,6 +368,9 @@ pub fn prepare(options: &Options, desc: &SceneDesc) -> Result<Job, Error> {
     if scene.skipped_triangles > 0 {
         eprintln!("fastpt: warning: {obj}: skipped {} zero-area triangles", scene.skipped_triangles);
     }
+    if scene.duplicate_triangles > 0 {
+        eprintln!("fastpt: warning: {obj}: skipped {} duplicate triangles (the same corners as an earlier one)", scene.duplicate_triangles);
+    }
     if let Some(warning) = scene.precision_warning(desc_camera.eye) {
         eprintln!("fastpt: warning: {obj}: {warning}");
     }

@@ -31,6 +31,9 @@ pub struct Scene {
     pub bounds: (Vec3A, Vec3A),
     /// Zero-area or non-finite-area triangles left out.
     pub skipped_triangles: usize,
+    /// Triangles left out because an earlier one has the same three corners (in any order):
+    /// a duplicate emitter would double what light sampling sees but not what rays hit.
+    pub duplicate_triangles: usize,
     /// True when the scene had no emitter and a white environment was added.
     pub default_environment: bool,
 }
@@ -66,11 +69,20 @@ impl Scene {
         let mut triangle_material = Vec::with_capacity(desc.triangles.len());
         let mut lights = Vec::new();
         let (mut lo, mut hi) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
+        let mut corners_seen = std::collections::HashSet::with_capacity(desc.triangles.len());
+        let mut duplicate_triangles = 0;
         for (tri, &material) in desc.triangles.iter().zip(&desc.triangle_material) {
             let p = tri.map(|i| desc.positions[i as usize]);
             let cross = (p[1] - p[0]).cross(p[2] - p[0]);
             let area = 0.5 * cross.length();
             if !(area > 0.0 && area.is_finite()) {
+                continue;
+            }
+            // By position, not index: exporters repeat vertices. -0.0 and 0.0 are one corner.
+            let mut corners = p.map(|v| (v + Vec3A::ZERO).to_array().map(f32::to_bits));
+            corners.sort_unstable();
+            if !corners_seen.insert(corners) {
+                duplicate_triangles += 1;
                 continue;
             }
             if let Some(radiance) = materials[material as usize].emission {
@@ -85,7 +97,7 @@ impl Scene {
             face_normals.push(cross.normalize());
             triangle_material.push(material);
         }
-        let skipped_triangles = desc.triangles.len() - triangles.len();
+        let skipped_triangles = desc.triangles.len() - triangles.len() - duplicate_triangles;
         if triangles.is_empty() {
             (lo, hi) = (Vec3A::ZERO, Vec3A::ZERO);
         }
@@ -122,6 +134,7 @@ impl Scene {
             materials,
             bounds: (lo, hi),
             skipped_triangles,
+            duplicate_triangles,
             default_environment,
         }
     }
