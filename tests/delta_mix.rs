@@ -1,10 +1,10 @@
 //! MIS with delta components: on `scenes/delta-mix` (point, spot, directional and area
 //! lights; mirror, glass and diffuse+mirror surfaces), uniform and power light selection
-//! estimate the same image.
+//! estimate the same image, over the whole image and over every 16×16 block.
 
 mod common;
 
-use common::{image_mean, render_bvh, scene_path};
+use common::{block_z, image_mean, render_bvh, scene_path};
 
 #[test]
 fn uniform_and_power_light_selection_agree_with_delta_components() {
@@ -19,4 +19,8 @@ fn uniform_and_power_light_selection_agree_with_delta_components() {
         // Three channels: |z| < 4 has a false-alarm rate below 2e-4.
         assert!(z.abs() < 4.0, "channel {c}: z = {z}");
     }
+    // Nine blocks × three channels, Šidák-corrected to a 10⁻³ false-alarm rate.
+    let (worst, bound) = block_z(&uniform, &power, 16, 1e-3);
+    println!("worst 16×16 block |z| {worst:.2} of {bound:.2}");
+    assert!(worst <= bound, "a 16×16 block mean is off by {worst:.2} standard errors (bound {bound:.2})");
 }
