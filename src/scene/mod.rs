@@ -14,6 +14,9 @@ use crate::light::{Light, LightCollection, LightSelect};
 use crate::material::Material;
 use glam::{Vec2, Vec3A};
 
+/// See `Scene::precision_warning`.
+pub const FAR_LIMIT: f32 = 1000.0;
+
 pub struct Scene {
     pub positions: Vec<Vec3A>,
     pub triangles: Vec<[u32; 3]>,
@@ -28,6 +31,9 @@ pub struct Scene {
     pub bounds: (Vec3A, Vec3A),
     /// Zero-area or non-finite-area triangles left out.
     pub skipped_triangles: usize,
+    /// Triangles left out because an earlier one has the same three corners (in any order):
+    /// a duplicate emitter would double what light sampling sees but not what rays hit.
+    pub duplicate_triangles: usize,
     /// True when the scene had no emitter and a white environment was added.
     pub default_environment: bool,
 }
@@ -63,11 +69,20 @@ impl Scene {
         let mut triangle_material = Vec::with_capacity(desc.triangles.len());
         let mut lights = Vec::new();
         let (mut lo, mut hi) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
+        let mut corners_seen = std::collections::HashSet::with_capacity(desc.triangles.len());
+        let mut duplicate_triangles = 0;
         for (tri, &material) in desc.triangles.iter().zip(&desc.triangle_material) {
             let p = tri.map(|i| desc.positions[i as usize]);
             let cross = (p[1] - p[0]).cross(p[2] - p[0]);
             let area = 0.5 * cross.length();
             if !(area > 0.0 && area.is_finite()) {
+                continue;
+            }
+            // By position, not index: exporters repeat vertices. -0.0 and 0.0 are one corner.
+            let mut corners = p.map(|v| (v + Vec3A::ZERO).to_array().map(f32::to_bits));
+            corners.sort_unstable();
+            if !corners_seen.insert(corners) {
+                duplicate_triangles += 1;
                 continue;
             }
             if let Some(radiance) = materials[material as usize].emission {
@@ -82,7 +97,7 @@ impl Scene {
             face_normals.push(cross.normalize());
             triangle_material.push(material);
         }
-        let skipped_triangles = desc.triangles.len() - triangles.len();
+        let skipped_triangles = desc.triangles.len() - triangles.len() - duplicate_triangles;
         if triangles.is_empty() {
             (lo, hi) = (Vec3A::ZERO, Vec3A::ZERO);
         }
@@ -119,8 +134,31 @@ impl Scene {
             materials,
             bounds: (lo, hi),
             skipped_triangles,
+            duplicate_triangles,
             default_environment,
         }
+    }
+
+    /// A warning when the scene (or the camera at `eye`) lies so far from the origin, for its
+    /// size, that f32 rounding can show: vertices round to half an ulp of their coordinates
+    /// and ray origins move off the surface by their error bound plus an ulp or two, about
+    /// (γ(7) + 2ε)·|p|. Past `FAR_LIMIT` times the scene's diagonal that is more than 7·10⁻⁴
+    /// of its size, and light leaks at edges and corners (measured: a furnace 3·10⁴ times
+    /// its size away lost 0.6% of its energy, the Cornell box at 10⁴ times went wrong at
+    /// 32² and 64 spp; at 10³ times neither did).
+    pub fn precision_warning(&self, eye: Vec3A) -> Option<String> {
+        let size = (self.bounds.1 - self.bounds.0).length();
+        let distance = self.bounds.0.abs().max(self.bounds.1.abs()).max(eye.abs()).max_element();
+        if !(distance > FAR_LIMIT * size) {
+            return None;
+        }
+        Some(format!(
+            "the scene is {distance:.3e} from the origin, {:.0} times its size ({size:.3e}): f32 precision moves ray origins by up to {:.1e} there, \
+             so light may leak at edges and corners from {:.3e} ({FAR_LIMIT} times its size) on; move the scene nearer the origin",
+            distance / size,
+            (crate::geometry::gamma(7) + 2.0 * f32::EPSILON) * distance,
+            FAR_LIMIT * size,
+        ))
     }
 
     pub fn mesh(&self) -> Mesh<'_> {
