@@ -242,7 +242,7 @@ fn mean_spp(film: &Film) -> f64 {
 fn measure(variant: &Variant, budgets: &Budgets, reference: &[Vec3A]) -> Result<Vec<Row>, Error> {
     let job = &variant.job;
     let backend = build_backend(&variant.options, job)?;
-    let mut film = Accumulator::with_features(job.camera.width, job.camera.height, job.settings.features);
+    let mut film = Accumulator::with_features(job.camera.width, job.camera.height, job.settings.features).with_exponent(crate::film::sum_exponent(job.scene.lights.brightness()));
     let mut seconds = 0.0;
     let list: Vec<f64> = match budgets {
         Budgets::Spp(list) => list.iter().map(|&n| n as f64).collect(),

@@ -15,10 +15,19 @@ use std::path::{Path, PathBuf};
 /// errors within ±2 (heavy-tailed pixels stopped before their rare paths had shown up).
 pub const DECISION_EVERY: u32 = 4;
 
-/// The largest radiance a sample may have in any channel, so that its square, an
+/// The largest radiance a sample may have in any channel, relative to its render's scale
+/// (`sum_exponent`), so that its square, an
 /// `ExactSum` term, stays below 2^64. A larger sample is counted and set to zero, as a
 /// non-finite one is.
 pub const RADIANCE_LIMIT: f32 = 4294967296.0;
+
+/// The power of two a render's exact sums are scaled by, from its lights' `brightness`
+/// (`LightCollection::brightness`): radiance then lies within the grid's range
+/// (2^−41 to `RADIANCE_LIMIT` kept exactly) relative to it, whatever the scene's units. A
+/// scene with walls emitting 10^−30 or 10^30 renders as one emitting 1.
+pub fn sum_exponent(brightness: f32) -> i32 {
+    if brightness.is_finite() && brightness > 0.0 { (brightness as f64).log2().floor().clamp(-400.0, 400.0) as i32 } else { 0 }
+}
 
 /// A sum of reals kept exactly on the grid of multiples of 2^-64, as a 192-bit two's
 /// complement integer in units of 2^-64 (three little-endian 64-bit limbs). Exact sums do not
@@ -117,6 +126,9 @@ impl Moments {
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Buffer {
     pub count: u32,
+    /// The exact sums hold radiance × 2^−exponent (`sum_exponent`), so that a scene of any
+    /// brightness sums on the grid's scale.
+    pub exponent: i32,
     pub sum: [ExactSum; 3],
     pub sum_sq: [ExactSum; 3],
     pub sum_cube: DVec3,
@@ -128,10 +140,12 @@ impl Buffer {
     #[inline]
     fn add(&mut self, l: DVec3) {
         let sq = l * l;
+        // Powers of two, so scaling rounds nothing.
+        let (scale, scale_sq) = (2f64.powi(-self.exponent), 2f64.powi(-2 * self.exponent));
         self.count += 1;
         for c in 0..3 {
-            self.sum[c].add(l[c]);
-            self.sum_sq[c].add(sq[c]);
+            self.sum[c].add(l[c] * scale);
+            self.sum_sq[c].add(sq[c] * scale_sq);
         }
         self.sum_cube += sq * l;
         self.sum_fourth += sq * sq;
@@ -139,8 +153,10 @@ impl Buffer {
 
     /// Both buffers' samples together.
     pub fn merged(&self, other: &Buffer) -> Buffer {
+        debug_assert_eq!(self.exponent, other.exponent, "buffers of one render share their scale");
         Buffer {
             count: self.count + other.count,
+            exponent: self.exponent,
             sum: std::array::from_fn(|c| self.sum[c].merged(&other.sum[c])),
             sum_sq: std::array::from_fn(|c| self.sum_sq[c].merged(&other.sum_sq[c])),
             sum_cube: self.sum_cube + other.sum_cube,
@@ -149,8 +165,14 @@ impl Buffer {
     }
 
     pub fn moments(&self) -> Moments {
-        let f64s = |sums: &[ExactSum; 3]| DVec3::new(sums[0].to_f64(), sums[1].to_f64(), sums[2].to_f64());
-        Moments { count: self.count, sum: f64s(&self.sum), sum_sq: f64s(&self.sum_sq), sum_cube: self.sum_cube, sum_fourth: self.sum_fourth }
+        let f64s = |sums: &[ExactSum; 3], power: i32| DVec3::new(sums[0].to_f64(), sums[1].to_f64(), sums[2].to_f64()) * 2f64.powi(power);
+        Moments {
+            count: self.count,
+            sum: f64s(&self.sum, self.exponent),
+            sum_sq: f64s(&self.sum_sq, 2 * self.exponent),
+            sum_cube: self.sum_cube,
+            sum_fourth: self.sum_fourth,
+        }
     }
 
     pub fn mean(&self) -> DVec3 {
@@ -192,7 +214,7 @@ impl PixelSums {
     #[inline]
     pub fn add(&mut self, l: Vec3A, rays: u32) -> bool {
         self.rays += rays as u64;
-        let usable = l.is_finite() && l.abs().max_element() < RADIANCE_LIMIT;
+        let usable = l.is_finite() && (l.abs().max_element() as f64) < RADIANCE_LIMIT as f64 * 2f64.powi(self.decision.exponent);
         let l = if usable { l.as_dvec3() } else { DVec3::ZERO };
         if self.next_index().is_multiple_of(DECISION_EVERY) {
             self.decision.add(l);
@@ -275,6 +297,15 @@ pub struct Accumulator {
 impl Accumulator {
     pub fn new(width: u32, height: u32) -> Accumulator {
         Accumulator { width, height, pixels: vec![PixelSums::default(); width as usize * height as usize], features: None }
+    }
+
+    /// The film with its exact sums scaled by 2^−`exponent` (`sum_exponent`).
+    pub fn with_exponent(mut self, exponent: i32) -> Accumulator {
+        for p in &mut self.pixels {
+            p.decision.exponent = exponent;
+            p.estimate.exponent = exponent;
+        }
+        self
     }
 
     /// An empty film that also sums features if `features` (`RenderSettings::features`).

@@ -62,6 +62,8 @@ pub struct LightCollection {
     environment: Option<u32>,
     /// Some light is an area or environment light.
     samples_points: bool,
+    /// The radiance the lights make, in order of magnitude (`typical_radiance`).
+    brightness: f32,
 }
 
 const NO_LIGHT: u32 = u32::MAX;
@@ -94,7 +96,14 @@ impl LightCollection {
             }
         }
         let samples_points = lights.iter().any(|l| matches!(l, Light::Triangle { .. } | Light::Environment { .. }));
-        LightCollection { lights, selection, tri_light, environment, samples_points }
+        let brightness = lights.iter().map(|l| typical_radiance(l, scene_radius)).fold(0.0, f32::max);
+        LightCollection { lights, selection, tri_light, environment, samples_points, brightness }
+    }
+
+    /// The largest radiance, in order of magnitude, that the lights put into the scene: what
+    /// the film scales its exact sums by (`film::sum_exponent`); 0 without lights.
+    pub fn brightness(&self) -> f32 {
+        self.brightness
     }
 
     pub fn len(&self) -> usize {
@@ -255,6 +264,17 @@ fn smoothstep(edge0: f32, edge1: f32, x: f32) -> f32 {
 
 fn mean(v: Vec3A) -> f32 {
     (v.x + v.y + v.z) / 3.0
+}
+
+/// The radiance `light` makes on a surface at the scene's scale: its own for area and
+/// environment lights, intensity over the squared scene radius for point and spot lights,
+/// irradiance for a directional light (the largest channel).
+fn typical_radiance(light: &Light, scene_radius: f32) -> f32 {
+    match light {
+        Light::Triangle { radiance, .. } | Light::Environment { radiance } => radiance.max_element(),
+        Light::Point { intensity, .. } | Light::Spot { intensity, .. } => intensity.max_element() / (scene_radius * scene_radius),
+        Light::Directional { irradiance, .. } => irradiance.max_element(),
+    }
 }
 
 /// Total emitted power (channel mean), for power-proportional selection.

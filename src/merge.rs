@@ -89,7 +89,7 @@ pub fn run(args: &Args) -> Result<(), Error> {
         }
     }
     let (w, h) = (parts[0].1.width, parts[0].1.height);
-    let mut sums = Accumulator::new(w, h);
+    let mut sums = Accumulator::new(w, h).with_exponent(parts[0].1.exponent);
     for &i in &order {
         let (path, header) = &parts[i];
         let (read, part) = state::read(path)?;

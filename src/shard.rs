@@ -73,11 +73,12 @@ pub fn plan(options: &Options, job: &mut Job) -> Result<Option<Plan>, Error> {
         crate::film::check_creatable(state)?;
     }
     let (w, h) = (job.camera.width, job.camera.height);
-    let header = Header { width: w, height: h, samples: 0..0, seed: job.settings.seed, hash: image_hash(options, job)? };
+    let exponent = crate::film::sum_exponent(job.scene.lights.brightness());
+    let header = Header { width: w, height: h, samples: 0..0, seed: job.settings.seed, hash: image_hash(options, job)?, exponent };
     let film = match (&options.samples, &options.resume) {
         (Some(samples), _) => {
             job.settings.spp = samples.len() as u32;
-            starting_at(w, h, samples.start)
+            starting_at(w, h, samples.start, exponent)
         }
         (None, Some(path)) => {
             let (found, film) = state::read(path)?;
@@ -98,14 +99,14 @@ pub fn plan(options: &Options, job: &mut Job) -> Result<Option<Plan>, Error> {
             job.settings.spp = end - found.samples.start;
             film
         }
-        (None, None) => starting_at(w, h, 0),
+        (None, None) => starting_at(w, h, 0, exponent),
     };
     job.settings.pass_seconds = options.checkpoint;
     Ok(Some(Plan { film, header, state: options.state.clone(), checkpoint: options.checkpoint }))
 }
 
-fn starting_at(width: u32, height: u32, first: u32) -> Accumulator {
-    let mut film = Accumulator::new(width, height);
+fn starting_at(width: u32, height: u32, first: u32, exponent: i32) -> Accumulator {
+    let mut film = Accumulator::new(width, height).with_exponent(exponent);
     film.pixels.iter_mut().for_each(|p| p.first = first);
     film
 }

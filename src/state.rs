@@ -13,7 +13,8 @@
 //! | 20 | 4 + 4 | sample range A, B: the state holds sample indices A to B − 1 of every pixel |
 //! | 28 | 8 | seed |
 //! | 36 | 16 | image hash (`ImageHash`) |
-//! | 52 | 304 per pixel | pixels, row-major from the top left (below) |
+//! | 52 | 4 | the sums' scale exponent e (i32): they hold radiance × 2^−e (`film::sum_exponent`) |
+//! | 56 | 304 per pixel | pixels, row-major from the top left (below) |
 //! | end − 8 | 8 | FNV-1a 64 of every byte before it |
 //!
 //! A pixel is its decision buffer, then its estimate buffer (`film::DECISION_EVERY`), each a
@@ -29,8 +30,8 @@ use std::path::{Path, PathBuf};
 
 pub const MAGIC: [u8; 8] = *b"FPSTATE\0";
 /// The format version this fastpt writes and reads; any other is refused, never guessed at.
-pub const VERSION: u32 = 1;
-const HEADER_BYTES: usize = 52;
+pub const VERSION: u32 = 2;
+const HEADER_BYTES: usize = 56;
 const BUFFER_BYTES: usize = 4 + 6 * 24;
 const PIXEL_BYTES: usize = 2 * BUFFER_BYTES + 8;
 const CHECKSUM_BYTES: usize = 8;
@@ -44,6 +45,8 @@ pub struct Header {
     pub seed: u64,
     /// `ImageHash` of everything else that changes the image.
     pub hash: u128,
+    /// The exact sums' scale (`film::sum_exponent`), a function of the scene.
+    pub exponent: i32,
 }
 
 impl Header {
@@ -121,6 +124,7 @@ pub fn write(path: &Path, header: &Header, film: &Accumulator) -> Result<(), Err
     }
     bytes.extend_from_slice(&header.seed.to_le_bytes());
     bytes.extend_from_slice(&header.hash.to_le_bytes());
+    bytes.extend_from_slice(&header.exponent.to_le_bytes());
     for p in &film.pixels {
         for buffer in [&p.decision, &p.estimate] {
             bytes.extend_from_slice(&buffer.count.to_le_bytes());
@@ -167,6 +171,7 @@ fn parse_header(path: &Path, bytes: &[u8], file_len: u64) -> Result<Header, Erro
         samples: u32_at(bytes, 20)..u32_at(bytes, 24),
         seed: u64_at(bytes, 28),
         hash: u128::from_le_bytes(bytes[36..52].try_into().expect("16 bytes")),
+        exponent: u32_at(bytes, 52) as i32,
     };
     if header.width == 0 || header.height == 0 || header.width as u64 * header.height as u64 > crate::cli::MAX_PIXELS {
         return bad(format!("corrupt render state: image size {}x{}", header.width, header.height));
@@ -222,12 +227,13 @@ pub fn read(path: &Path) -> Result<(Header, Accumulator), Error> {
         return Err(Error::at(path, "corrupt render state: checksum mismatch"));
     }
     let (count, decision) = (header.samples.len() as u32, decision_samples(&header.samples));
-    let mut film = Accumulator::new(header.width, header.height);
+    let mut film = Accumulator::new(header.width, header.height).with_exponent(header.exponent);
     for (i, (p, record)) in film.pixels.iter_mut().zip(body[HEADER_BYTES..].chunks_exact(PIXEL_BYTES)).enumerate() {
         let buffer = |at: usize| Buffer {
             count: u32_at(record, at),
             sum: std::array::from_fn(|c| exact_at(record, at + 4 + 24 * c)),
             sum_sq: std::array::from_fn(|c| exact_at(record, at + 4 + 72 + 24 * c)),
+            exponent: header.exponent,
             ..Buffer::default()
         };
         *p = PixelSums { first: header.samples.start, decision: buffer(0), estimate: buffer(BUFFER_BYTES), rays: u64_at(record, 2 * BUFFER_BYTES) };
@@ -267,7 +273,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("fastpt-state-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("a.fpst");
-        let header = Header { width: 3, height: 2, samples: 5..12, seed: 9, hash: 0x0123_4567_89ab_cdef_0011_2233_4455_6677 };
+        let header = Header { width: 3, height: 2, samples: 5..12, seed: 9, hash: 0x0123_4567_89ab_cdef_0011_2233_4455_6677, exponent: 0 };
         let original = film(5, 7);
         write(&path, &header, &original).unwrap();
         let (read_header, read_film) = read(&path).unwrap();
@@ -290,8 +296,8 @@ mod tests {
         flipped[HEADER_BYTES + 40] ^= 1;
         assert!(refusal(&flipped).contains("checksum mismatch"));
         let mut version = good.clone();
-        version[8] = 2;
-        assert!(refusal(&version).contains("format version 2, but this fastpt reads version 1"));
+        version[8] = 1;
+        assert!(refusal(&version).contains("format version 1, but this fastpt reads version 2"));
         assert!(refusal(b"P6 3 2 255").contains("not a fastpt render state"));
         // A huge size in the header is refused from the header, before anything is allocated.
         let mut huge = good.clone();

@@ -144,9 +144,9 @@ fn merge_refuses_parts_of_other_renders_overlaps_gaps_and_damaged_states() {
     let mut flipped = good.clone();
     flipped[1000] ^= 0x10;
     let corrupt = damaged("corrupt.fpst", &flipped);
-    let mut v2 = good.clone();
-    v2[8] = 2;
-    let version = damaged("version.fpst", &v2);
+    let mut v1 = good.clone();
+    v1[8] = 1;
+    let version = damaged("version.fpst", &v1);
     let out = dir.join("out.exr");
     let o = path(&out);
     let cases: [(&Path, &[&str]); 8] = [
@@ -157,7 +157,7 @@ fn merge_refuses_parts_of_other_renders_overlaps_gaps_and_damaged_states() {
         (&late, &["late.fpst", "samples 4..12", "are in no part", "--allow-gaps"]),
         (&truncated, &["truncated.fpst", "truncated render state"]),
         (&corrupt, &["corrupt.fpst", "corrupt render state: checksum mismatch"]),
-        (&version, &["version.fpst", "render state format version 2", "reads version 1"]),
+        (&version, &["version.fpst", "render state format version 1", "reads version 2"]),
     ];
     for (other, needles) in cases {
         assert_rejected(&["merge", path(&a), path(other), "-o", o], &out, needles);
