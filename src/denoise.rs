@@ -75,7 +75,7 @@ fn prefilter(device: &oidn::Device, w: usize, h: usize, name: &std::ffi::CStr, i
         let format = OIDNFormat_OIDN_FORMAT_FLOAT3;
         oidnSetSharedFilterImage(filter, name.as_ptr(), input.as_ptr() as *mut _, format, w, h, 0, 0, 0);
         oidnSetSharedFilterImage(filter, c"output".as_ptr(), image.as_mut_ptr() as *mut _, format, w, h, 0, 0, 0);
-        oidnSetFilterInt(filter, c"quality".as_ptr(), OIDNQuality_OIDN_QUALITY_HIGH as i32);
+        oidnSetFilterInt(filter, c"quality".as_ptr(), OIDNQuality_OIDN_QUALITY_HIGH);
         oidnCommitFilter(filter);
         oidnExecuteFilter(filter);
         oidnReleaseFilter(filter);

@@ -509,7 +509,7 @@ mod tests {
         let (width, height) = (512, 320);
         let n = (width * height) as usize;
         let mean = (0..n)
-            .map(|i| if (i % width as usize / 64 + i / width as usize / 64) % 2 == 0 { Vec3A::ONE } else { Vec3A::splat((i as f32 * 0.37).sin()) })
+            .map(|i| if (i % width as usize / 64 + i / width as usize / 64).is_multiple_of(2) { Vec3A::ONE } else { Vec3A::splat((i as f32 * 0.37).sin()) })
             .collect();
         let film = Film { width, height, variance_of_mean: vec![Vec3A::ZERO; n], mean, spp: vec![16; n], features: None, noisy: None };
         let dir = std::env::temp_dir().join(format!("fastpt-film-bytes-{}", std::process::id()));

@@ -141,6 +141,7 @@ impl LightCollection {
                 let cos_light = -n.dot(wi);
                 // Area density 1/A to solid angle: p·q/G with G = cos θ_l / r².
                 let pdf = q * dist2 / (cos_light * area);
+                #[allow(clippy::neg_cmp_op_on_partial_ord, clippy::nonminimal_bool)] // NaN-aware: NaNs are refused.
                 if !(cos_light > 0.0) || !(pdf.is_finite() && pdf > 0.0) {
                     return None;
                 }
@@ -150,6 +151,7 @@ impl LightCollection {
             Light::Spot { position, axis, intensity, cos_falloff_start, cos_cutoff } => {
                 let cos_theta = axis.dot((reference - position).normalize_or_zero());
                 let falloff = smoothstep(cos_cutoff, cos_falloff_start, cos_theta);
+                #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-aware: a NaN falloff is no light.
                 if !(falloff > 0.0) {
                     return None;
                 }
@@ -181,6 +183,7 @@ impl LightCollection {
         let Some(index) = self.triangle_light_index(tri) else { return 0.0 };
         let Light::Triangle { n, area, .. } = self.lights[index] else { return 0.0 };
         let cos_light = -n.dot(wi);
+        #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-aware: a NaN cosine has no density.
         if !(cos_light > 0.0) {
             return 0.0;
         }
@@ -236,6 +239,7 @@ impl LightCollection {
 fn point_sample(position: Vec3A, intensity: Vec3A, reference: Vec3A, q: f32, light: u32) -> Option<LightSample> {
     let d = position - reference;
     let dist2 = d.length_squared();
+    #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-aware: a NaN distance is no sample.
     if !(dist2 > 0.0) {
         return None;
     }

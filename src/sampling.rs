@@ -172,6 +172,7 @@ impl Distribution1D {
             }
             cdf.push(total);
         }
+        #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-aware: a NaN total is no distribution.
         if !(total > 0.0) {
             return None;
         }

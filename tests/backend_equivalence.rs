@@ -175,6 +175,7 @@ const END_MARGIN: f32 = 16.0 * f32::EPSILON;
 ///   backend alone, by `END_MARGIN`;
 /// - from points in space to points on triangle edges, ending 0.1% short of or past the edge;
 /// - in a triangle's plane through a point on its edge, tangent to the surface.
+///
 /// The last two are decided by rounding where they graze an edge or lie in a plane, so there
 /// the backends may differ, but only on a segment whose closest hit on the occluding backend
 /// lies within the t tolerance of its triangle's edge (`tolerances`: at grazing incidence a

@@ -344,6 +344,7 @@ fn next_pass(
 ///   alone smears an edge's variance onto its flat neighbours; own alone starves caustics);
 /// * `r/√c` is clamped to within `ALLOCATION_RANGE` times its image mean, so a wrong estimate
 ///   costs a pixel at most that factor of the error uniform sampling would give it.
+///
 /// Measured on `cornell-glass` at equal time, the clamp brought this allocation's relMSE from
 /// 1.6× to 1.15× uniform sampling's with a thinner decision buffer, and 1.39× with the
 /// quarter it has (see docs/TRADEOFF.md).
@@ -492,7 +493,7 @@ mod tests {
     fn pixel(n: u32, mean: f32, spread: f32, rays: u32) -> PixelSums {
         let mut p = PixelSums::default();
         for i in 0..n {
-            let sign = if (i / crate::film::DECISION_EVERY) % 2 == 0 { 1.0 } else { -1.0 };
+            let sign = if (i / crate::film::DECISION_EVERY).is_multiple_of(2) { 1.0 } else { -1.0 };
             p.add(glam::Vec3A::splat(mean + sign * spread), rays);
         }
         p

@@ -203,6 +203,7 @@ impl<'a> Wavefront<'a> {
             let stream = state.stream;
             if let Some(dim) = roulette {
                 let survival = state.throughput.max_element().min(MAX_ROULETTE_SURVIVAL);
+                #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-aware: a NaN survival ends the path.
                 if !(stream.get(dim) < survival) {
                     continue;
                 }
@@ -252,6 +253,7 @@ impl<'a> Wavefront<'a> {
                 continue;
             };
             let wi = frame.to_world(bs.wi);
+            #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-aware: a NaN direction is rejected.
             if !(bs.wi.z * wi.dot(ng) > 0.0) {
                 continue;
             }
