@@ -18,6 +18,8 @@
 //! assert!(report.passed, "{report}");
 //! ```
 
+pub mod fuzz;
+
 use glam::{Vec2, Vec3A};
 use std::f64::consts::{PI, SQRT_2};
 use std::fmt;

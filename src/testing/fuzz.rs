@@ -1,0 +1,71 @@
+//! The fuzzing entry points, shared by the cargo-fuzz targets (`fuzz/`) and the corpus replay
+//! (`tests/fuzz_corpus.rs`), so that what the fuzzer found is replayed through the same code.
+//! Each takes the fuzzer's bytes, writes them as scene files into `dir`, and runs them through
+//! the CLI's own path: load, prepare (check and compile), build the BVH and render a 4×4 image
+//! at one sample per pixel. Any error is a pass; only a panic, an abort or a hang is a find.
+
+use crate::accel::{self, BackendKind, BuildOptions};
+use crate::cli::{prepare, Cli, Options};
+use crate::error::Error;
+use crate::scene;
+use clap::Parser;
+use std::path::Path;
+
+/// Separates the files within one fuzz input (OBJ, MTL, texture): OBJ and MTL are text, and
+/// the texture, which may hold any byte, comes last.
+pub const SEPARATOR: u8 = 0;
+
+/// The texture file names an MTL may use: one per decoder this build has, all with the same
+/// bytes, so that the fuzzer reaches each decoder by the name alone.
+pub const TEXTURES: [&str; 4] = ["t.png", "t.jpg", "t.tga", "t.bmp"];
+
+/// The OBJ that a fuzzed scene file names (`obj = "s.obj"`): one emissive-free triangle.
+pub const SCENE_FILE_OBJ: &str = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nvt 0 0\nf 1//1 2//1 3//1\n";
+
+/// `data` is `<s.obj> SEPARATOR <s.mtl> SEPARATOR <texture>` (later parts may be missing);
+/// loads `s.obj`, which may name `s.mtl` and the texture files.
+pub fn obj_mtl(dir: &Path, data: &[u8]) -> Result<(), Error> {
+    let mut parts = data.splitn(3, |&b| b == SEPARATOR);
+    let (obj, mtl, texture) = (parts.next().unwrap_or_default(), parts.next().unwrap_or_default(), parts.next().unwrap_or_default());
+    write(&dir.join("s.obj"), obj);
+    write(&dir.join("s.mtl"), mtl);
+    for name in TEXTURES {
+        write(&dir.join(name), texture);
+    }
+    // No sidecar scene file: that is the other target's.
+    let _ = std::fs::remove_file(dir.join("s.toml"));
+    run(&dir.join("s.obj"))
+}
+
+/// `data` is a scene file `s.toml`, loaded as given on the command line, beside the OBJ
+/// `s.obj` (`SCENE_FILE_OBJ`).
+pub fn scene_file(dir: &Path, data: &[u8]) -> Result<(), Error> {
+    write(&dir.join("s.obj"), SCENE_FILE_OBJ.as_bytes());
+    write(&dir.join("s.toml"), data);
+    run(&dir.join("s.toml"))
+}
+
+/// A new file each time: ext4 flushes a truncated-and-rewritten file on close, which made
+/// each run take tens of milliseconds.
+fn write(path: &Path, bytes: &[u8]) {
+    let _ = std::fs::remove_file(path);
+    std::fs::write(path, bytes).unwrap_or_else(|e| panic!("fuzz harness: cannot write {}: {e}", path.display()));
+}
+
+fn options(scene: &Path, flags: &[&str]) -> Options {
+    let argv = [&["fastpt", scene.to_str().expect("a UTF-8 temp path")], flags].concat();
+    Cli::try_parse_from(argv).expect("the harness's flags parse").render
+}
+
+/// What `fastpt <scene>` does before writing its image, then the same at a size and depth
+/// that keep one run in milliseconds (the flags override what the scene file asked for, so
+/// the first `prepare` is the one that checks the file's own settings).
+fn run(scene: &Path) -> Result<(), Error> {
+    let desc = scene::load(scene)?;
+    prepare(&options(scene, &[]), &desc)?;
+    let small = ["--width", "4", "--height", "4", "--spp", "8", "--min-spp", "8", "--max-depth", "4", "--threads", "1"];
+    let job = prepare(&options(scene, &small), &desc)?;
+    let backend = accel::build(BackendKind::Bvh, &job.scene.mesh(), BuildOptions::default())?;
+    crate::integrator::render(&job.scene, &job.camera, backend.as_ref(), &job.settings, &|_| {})?;
+    Ok(())
+}
