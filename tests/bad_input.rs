@@ -304,3 +304,27 @@ fn bench_input_errors_are_reported_like_a_render_s() {
     std::fs::write(&scene, format!("{V3}f 1 2 5\n")).unwrap();
     assert_rejected(&["bench", s], &none, &["s.obj:4", "`v` index 5 out of range"]);
 }
+
+/// A build without a feature refuses its flag before rendering (issue 10): `scripts/test`
+/// runs these in its `--no-default-features` pass.
+#[cfg(not(feature = "oidn"))]
+#[test]
+fn denoise_without_the_oidn_feature_is_refused() {
+    let dir = temp_dir("no-oidn");
+    let scene = write_scene(&dir, TRIANGLE, None);
+    assert_render_rejected(&scene, &dir.join("out.exr"), &["--denoise"], &["--denoise", "`oidn` feature", "scripts/setup-oidn"]);
+    // The scene file's key is refused alike.
+    std::fs::write(dir.join("s.toml"), "[render]\ndenoise = true\n").unwrap();
+    assert_render_rejected(&scene, &dir.join("out.exr"), &[], &["--denoise", "`oidn` feature"]);
+}
+
+#[cfg(not(feature = "embree"))]
+#[test]
+fn backend_embree_without_the_embree_feature_is_refused() {
+    let dir = temp_dir("no-embree");
+    let scene = write_scene(&dir, TRIANGLE, None);
+    let out = dir.join("out.exr");
+    assert_render_rejected(&scene, &out, &["--backend", "embree"], &["--backend embree", "`embree` feature", "--backend bvh"]);
+    let s = scene.to_str().unwrap();
+    assert_rejected(&["bench", s, "--backend", "embree", "--rays", "64", "--rounds", "1", "-q"], &out, &["--backend embree", "`embree` feature"]);
+}
