@@ -421,6 +421,7 @@ struct Setup {
 
 fn load_job(options: &Options) -> Result<(Job, Box<dyn accel::Backend>, Setup), Error> {
     let scene_path = options.scene.as_ref().ok_or_else(|| Error::msg("no scene given"))?;
+    options.backend.check()?;
     let load_start = Instant::now();
     let desc = scene::load(scene_path)?;
     let job = prepare(options, &desc)?;

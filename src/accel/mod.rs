@@ -93,6 +93,17 @@ pub enum BackendKind {
 impl BackendKind {
     /// Embree where this build has it, else the BVH.
     pub const DEFAULT: BackendKind = if cfg!(feature = "embree") { BackendKind::Embree } else { BackendKind::Bvh };
+
+    /// Whether this build has the backend: checked before the scene loads, so that the refusal
+    /// is the only line a run prints (not after the scene's notes).
+    pub fn check(self) -> Result<(), Error> {
+        match self {
+            BackendKind::Embree if !cfg!(feature = "embree") => {
+                Err(Error::msg("--backend embree: this fastpt was built without the `embree` feature; use --backend bvh"))
+            }
+            _ => Ok(()),
+        }
+    }
 }
 
 /// Builds the chosen backend over `mesh`.
@@ -102,9 +113,7 @@ pub fn build(kind: BackendKind, mesh: &Mesh, options: BuildOptions) -> Result<Bo
         #[cfg(feature = "embree")]
         BackendKind::Embree => Ok(Box::new(embree::build(mesh, options)?)),
         #[cfg(not(feature = "embree"))]
-        BackendKind::Embree => Err(Error::msg(
-            "--backend embree: this fastpt was built without the `embree` feature; use --backend bvh",
-        )),
+        BackendKind::Embree => kind.check().map(|()| unreachable!("check() refuses Embree in this build")),
     }
 }
 
