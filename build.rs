@@ -100,8 +100,7 @@ fn pkg_config_libdir() -> Option<PathBuf> {
 /// directory. Returns the directory and the header's RTC_VERSION if that is a 4.x.
 fn system_embree4() -> Option<(PathBuf, String)> {
     let config = std::fs::read_to_string("/usr/include/embree4/rtcore_config.h").ok()?;
-    let version: u32 =
-        config.lines().find_map(|line| line.strip_prefix("#define RTC_VERSION ")?.trim().parse().ok())?;
+    let version: u32 = config.lines().find_map(|line| line.strip_prefix("#define RTC_VERSION ")?.trim().parse().ok())?;
     let arch = env::var("CARGO_CFG_TARGET_ARCH").ok()?;
     let lib_dir = PathBuf::from(format!("/usr/lib/{arch}-linux-gnu"));
     ((40000..50000).contains(&version) && has_lib(&lib_dir))

@@ -36,17 +36,13 @@ fn throughput(c: &mut Criterion) {
             let mut group = c.benchmark_group(format!("{name}/{kind:?}"));
             group.sample_size(10);
             group.throughput(Throughput::Elements(incoherent.len() as u64));
-            group.bench_function("closest-hit incoherent", |b| {
-                b.iter(|| intersect_all(backend.as_ref(), &incoherent, Coherence::Incoherent))
-            });
+            group.bench_function("closest-hit incoherent", |b| b.iter(|| intersect_all(backend.as_ref(), &incoherent, Coherence::Incoherent)));
             group.bench_function("occlusion incoherent", |b| b.iter(|| occluded_all(backend.as_ref(), &shadows)));
             group.throughput(Throughput::Elements(camera.len() as u64));
             group.bench_function("closest-hit camera", |b| b.iter(|| intersect_all(backend.as_ref(), &camera, Coherence::Coherent)));
             let samples = job.camera.width as u64 * job.camera.height as u64 * job.settings.spp as u64;
             group.throughput(Throughput::Elements(samples));
-            group.bench_function("render samples", |b| {
-                b.iter(|| render(&job.scene, &job.camera, backend.as_ref(), &job.settings, &|_| {}).unwrap())
-            });
+            group.bench_function("render samples", |b| b.iter(|| render(&job.scene, &job.camera, backend.as_ref(), &job.settings, &|_| {}).unwrap()));
             group.finish();
         }
     }

@@ -83,9 +83,7 @@ pub fn check(film: &Accumulator, settings: &Adaptive, max_spp: u32) -> Check {
         })
         .collect();
     let converged = unconverged.iter().filter(|&&u| !u).count();
-    let active = (0..w * h)
-        .map(|i| neighbourhood(i, w, h).any(|j| unconverged[j]) && film.pixels[i].count() < max_spp)
-        .collect();
+    let active = (0..w * h).map(|i| neighbourhood(i, w, h).any(|j| unconverged[j]) && film.pixels[i].count() < max_spp).collect();
     Check { errors, variances: variance, active, converged }
 }
 

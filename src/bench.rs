@@ -36,10 +36,7 @@ pub fn incoherent_rays(scene: &Scene, count: usize, seed: u64) -> Vec<Ray> {
 
 /// One camera ray per pixel, in 4×4 pixel blocks (the order the integrator traces them in).
 pub fn camera_rays(camera: &Camera) -> Vec<Ray> {
-    crate::camera::pixels_in_blocks(0..camera.width, 0..camera.height)
-        .into_iter()
-        .map(|(x, y)| camera.ray(x, y, [0.5, 0.5]))
-        .collect()
+    crate::camera::pixels_in_blocks(0..camera.width, 0..camera.height).into_iter().map(|(x, y)| camera.ray(x, y, [0.5, 0.5])).collect()
 }
 
 /// Rays per batch handed to the backend, as in the integrator's wavefronts.

@@ -106,14 +106,29 @@ pub struct BsdfSample {
 /// the lobe-selection probabilities consistent and pick the simplest variant.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Bsdf {
-    Lambertian { albedo: Vec3A },
+    Lambertian {
+        albedo: Vec3A,
+    },
     /// `ks` is non-zero. When `kd` is zero, `p_glossy` is 1 and there is no diffuse lobe.
-    Phong { kd: Vec3A, ks: Vec3A, exponent: f32, p_glossy: f32 },
-    Mirror { reflectance: Vec3A },
+    Phong {
+        kd: Vec3A,
+        ks: Vec3A,
+        exponent: f32,
+        p_glossy: f32,
+    },
+    Mirror {
+        reflectance: Vec3A,
+    },
     /// Both `kd` and `ks` are non-zero.
-    DiffuseMirror { kd: Vec3A, ks: Vec3A, p_specular: f32 },
+    DiffuseMirror {
+        kd: Vec3A,
+        ks: Vec3A,
+        p_specular: f32,
+    },
     /// `eta` = interior IOR / exterior IOR, with the front side (+z) outside.
-    Dielectric { eta: f32 },
+    Dielectric {
+        eta: f32,
+    },
 }
 
 /// Clamps to non-negative values and, where kd + ks exceeds 1 in some channel, divides both by
@@ -267,10 +282,7 @@ impl Bsdf {
     /// from), so callers can skip drawing it.
     #[inline]
     pub fn uses_lobe_sample(&self) -> bool {
-        !matches!(
-            self,
-            Bsdf::Lambertian { .. } | Bsdf::Mirror { .. } | Bsdf::Phong { p_glossy: 1.0, .. } | Bsdf::Dielectric { eta: 1.0 }
-        )
+        !matches!(self, Bsdf::Lambertian { .. } | Bsdf::Mirror { .. } | Bsdf::Phong { p_glossy: 1.0, .. } | Bsdf::Dielectric { eta: 1.0 })
     }
 
     /// f·|cos θᵢ| of the smooth lobes. It is zero unless `wi` is in `wo`'s hemisphere, because
@@ -320,9 +332,9 @@ impl Bsdf {
         }
         match *self {
             // f·cos θᵢ over the cosine density is the albedo exactly.
-            Bsdf::Lambertian { albedo } => self
-                .smooth_sample(wo, diffuse_direction(wo, u), DIFFUSE_REFLECTION)
-                .map(|s| BsdfSample { weight: albedo, ..s }),
+            Bsdf::Lambertian { albedo } => {
+                self.smooth_sample(wo, diffuse_direction(wo, u), DIFFUSE_REFLECTION).map(|s| BsdfSample { weight: albedo, ..s })
+            }
             Bsdf::Phong { exponent, p_glossy, .. } => {
                 if u_lobe < p_glossy {
                     self.smooth_sample(wo, phong_direction(wo, exponent, u), GLOSSY_REFLECTION)
@@ -330,13 +342,9 @@ impl Bsdf {
                     self.smooth_sample(wo, diffuse_direction(wo, u), DIFFUSE_REFLECTION)
                 }
             }
-            Bsdf::Mirror { reflectance } => Some(BsdfSample {
-                value: reflectance,
-                weight: reflectance,
-                wi: reflect(wo),
-                pdf: Pdf::Discrete(1.0),
-                lobes: SPECULAR_REFLECTION,
-            }),
+            Bsdf::Mirror { reflectance } => {
+                Some(BsdfSample { value: reflectance, weight: reflectance, wi: reflect(wo), pdf: Pdf::Discrete(1.0), lobes: SPECULAR_REFLECTION })
+            }
             Bsdf::DiffuseMirror { ks, p_specular, .. } => {
                 if u_lobe < p_specular {
                     Some(BsdfSample {
@@ -369,23 +377,11 @@ impl Bsdf {
 fn sample_dielectric(wo: Vec3A, eta: f32, u_lobe: f32) -> BsdfSample {
     // Index matched: there is no interface. Computing the refraction would bend wi by rounding.
     if eta == 1.0 {
-        return BsdfSample {
-            value: Vec3A::ONE,
-            weight: Vec3A::ONE,
-            wi: -wo,
-            pdf: Pdf::Discrete(1.0),
-            lobes: SPECULAR_TRANSMISSION,
-        };
+        return BsdfSample { value: Vec3A::ONE, weight: Vec3A::ONE, wi: -wo, pdf: Pdf::Discrete(1.0), lobes: SPECULAR_TRANSMISSION };
     }
     let (f, cos_t, eta_ti) = fresnel_dielectric(wo.z, eta);
     if u_lobe < f {
-        return BsdfSample {
-            value: Vec3A::splat(f),
-            weight: Vec3A::ONE,
-            wi: reflect(wo),
-            pdf: Pdf::Discrete(f),
-            lobes: SPECULAR_REFLECTION,
-        };
+        return BsdfSample { value: Vec3A::splat(f), weight: Vec3A::ONE, wi: reflect(wo), pdf: Pdf::Discrete(f), lobes: SPECULAR_REFLECTION };
     }
     // u_lobe ≥ F here, so 1 − F > 0. Snell keeps wi unit: its tangential part is η_ti·sin θᵢ.
     let t = 1.0 - f;

@@ -79,12 +79,7 @@ mod tests {
     use super::*;
 
     fn embree_cornell() -> Camera {
-        let desc = CameraDesc {
-            eye: Vec3A::new(278.0, 273.0, -800.0),
-            look_at: Vec3A::new(278.0, 273.0, 0.0),
-            up: Vec3A::Y,
-            fov: 37.0,
-        };
+        let desc = CameraDesc { eye: Vec3A::new(278.0, 273.0, -800.0), look_at: Vec3A::new(278.0, 273.0, 0.0), up: Vec3A::Y, fov: 37.0 };
         Camera::new(&desc, 512, 256).unwrap()
     }
 

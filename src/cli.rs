@@ -2,9 +2,9 @@
 //! fields; a flag overrides the scene file, which overrides the built-in default.
 
 use crate::accel::{self, BackendKind, BuildOptions, Quality};
+use crate::adaptive::{self, Adaptive};
 use crate::camera::{frame_bounds, Camera, CameraDesc};
 use crate::error::Error;
-use crate::adaptive::{self, Adaptive};
 use crate::film::{self, Aov, Film};
 use crate::integrator::{self, RenderSettings, RenderStats, Strategy};
 use crate::light::LightSelect;
@@ -201,12 +201,13 @@ pub struct Options {
 }
 
 fn parse_numbers<const N: usize>(s: &str) -> Result<[f32; N], String> {
-    let values: Vec<f32> = s
-        .split(',')
-        .map(|v| v.trim().parse::<f32>().map_err(|_| format!("`{v}` is not a number")))
-        .collect::<Result<_, _>>()?;
+    let values: Vec<f32> = s.split(',').map(|v| v.trim().parse::<f32>().map_err(|_| format!("`{v}` is not a number"))).collect::<Result<_, _>>()?;
     let array: [f32; N] = values.try_into().map_err(|_| format!("expected {N} comma-separated numbers"))?;
-    if array.iter().all(|v| v.is_finite()) { Ok(array) } else { Err("numbers must be finite".into()) }
+    if array.iter().all(|v| v.is_finite()) {
+        Ok(array)
+    } else {
+        Err("numbers must be finite".into())
+    }
 }
 
 fn parse_vec3(s: &str) -> Result<Vec3A, String> {
@@ -215,7 +216,11 @@ fn parse_vec3(s: &str) -> Result<Vec3A, String> {
 
 fn parse_radiance(s: &str) -> Result<Vec3A, String> {
     let radiance = parse_vec3(s)?;
-    if radiance.min_element() < 0.0 { Err("radiance must be non-negative".into()) } else { Ok(radiance) }
+    if radiance.min_element() < 0.0 {
+        Err("radiance must be non-negative".into())
+    } else {
+        Ok(radiance)
+    }
 }
 
 fn parse_positive<T: std::str::FromStr + PartialOrd + Default + Copy + Into<f64>>(s: &str) -> Result<T, String> {
@@ -235,7 +240,8 @@ pub(crate) fn parse_aovs(s: &str) -> Result<AovList, String> {
     }
     let mut aovs = Vec::new();
     for name in s.split(',') {
-        let aov = <Aov as clap::ValueEnum>::from_str(name.trim(), false).map_err(|_| format!("unknown AOV `{name}`: use variance, spp, albedo, normal, depth or none"))?;
+        let aov = <Aov as clap::ValueEnum>::from_str(name.trim(), false)
+            .map_err(|_| format!("unknown AOV `{name}`: use variance, spp, albedo, normal, depth or none"))?;
         if !aovs.contains(&aov) {
             aovs.push(aov);
         }
@@ -249,7 +255,11 @@ fn parse_finite(s: &str) -> Result<f32, String> {
 
 fn parse_fov(s: &str) -> Result<f32, String> {
     let fov = parse_finite(s)?;
-    if fov > 0.0 && fov < 180.0 { Ok(fov) } else { Err("the field of view must be in (0, 180) degrees".into()) }
+    if fov > 0.0 && fov < 180.0 {
+        Ok(fov)
+    } else {
+        Err("the field of view must be in (0, 180) degrees".into())
+    }
 }
 
 fn parse_point_light(s: &str) -> Result<PointLight, String> {
@@ -343,8 +353,8 @@ pub fn prepare(options: &Options, desc: &SceneDesc) -> Result<Job, Error> {
         return Err(Error::msg("time must be a positive number of seconds"));
     }
     let aovs = options.aov.clone().map_or_else(|| vec![Aov::Variance, Aov::Spp], |list| list.0);
-    let denoise = (options.denoise || render.denoise.unwrap_or(false))
-        .then(|| options.denoise_quality.or(render.denoise_quality).unwrap_or_default());
+    let denoise =
+        (options.denoise || render.denoise.unwrap_or(false)).then(|| options.denoise_quality.or(render.denoise_quality).unwrap_or_default());
     if denoise.is_some() {
         crate::denoise::available()?;
     }
@@ -417,11 +427,7 @@ fn source_of(from_flags: bool, flags: &str, desc: &SceneDesc) -> String {
 /// The end-of-render line: size, samples, passes and rates.
 pub fn summary(film: &Film, stats: &RenderStats) -> String {
     let (lo, hi) = film.spp.iter().fold((u32::MAX, 0), |(lo, hi), &n| (lo.min(n), hi.max(n)));
-    let spp = if lo == hi {
-        format!("{hi} spp")
-    } else {
-        format!("{lo}-{hi} spp (mean {:.1})", stats.samples as f64 / film.spp.len() as f64)
-    };
+    let spp = if lo == hi { format!("{hi} spp") } else { format!("{lo}-{hi} spp (mean {:.1})", stats.samples as f64 / film.spp.len() as f64) };
     format!(
         "{}x{}, {spp}, {} passes, {:.2} Msamples/s, {:.2} Mrays/s, {} non-finite",
         film.width,
@@ -462,13 +468,18 @@ fn load_job(options: &Options) -> Result<(Job, Box<dyn accel::Backend>, Setup), 
 }
 
 fn bench(options: &Options, rays: u32, rounds: u32) -> Result<(), Error> {
-    use crate::bench::*;
     use crate::accel::Coherence;
+    use crate::bench::*;
     let (job, backend, setup) = load_job(options)?;
     let build_seconds = setup.build;
     let pool = integrator::thread_pool(options.threads.map(|t| t as usize))?;
     println!("fastpt {} bench: {}", env!("CARGO_PKG_VERSION"), backend.describe());
-    println!("scene {}: {} triangles, build {build_seconds:.3} s, {} threads", options.scene.as_ref().map_or(String::new(), |p| p.display().to_string()), job.scene.triangles.len(), pool.current_num_threads());
+    println!(
+        "scene {}: {} triangles, build {build_seconds:.3} s, {} threads",
+        options.scene.as_ref().map_or(String::new(), |p| p.display().to_string()),
+        job.scene.triangles.len(),
+        pool.current_num_threads()
+    );
     let rounds = rounds as usize;
     let b = backend.as_ref();
     let (incoherent, camera) = (incoherent_rays(&job.scene, rays as usize, 1), camera_rays(&job.camera));
@@ -547,7 +558,11 @@ pub fn clap_message(e: &clap::Error) -> String {
     let paragraph: Vec<&str> = text.lines().take_while(|l| !l.trim().is_empty()).map(str::trim).collect();
     let message = paragraph.join(" ");
     let message = message.trim_start_matches("error: ");
-    if message.is_empty() { "bad arguments".to_string() } else { message.to_string() }
+    if message.is_empty() {
+        "bad arguments".to_string()
+    } else {
+        message.to_string()
+    }
 }
 
 /// Runs the command line; returns the process exit code (2 for any error).

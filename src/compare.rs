@@ -148,10 +148,7 @@ pub fn compare_channels(image: &[&[f32]], reference: &[&[f32]]) -> Comparison {
     let n = reference[0].len();
     assert!(n > 0 && image.iter().chain(reference).all(|c| c.len() == n), "the same number of pixels in every channel");
     let pairs = |c: usize| image[c].iter().copied().zip(reference[c].iter().copied());
-    Comparison {
-        channels: (0..image.len()).map(|c| Metrics::of(pairs(c))).collect(),
-        overall: Metrics::of((0..image.len()).flat_map(pairs)),
-    }
+    Comparison { channels: (0..image.len()).map(|c| Metrics::of(pairs(c))).collect(), overall: Metrics::of((0..image.len()).flat_map(pairs)) }
 }
 
 /// Compares an RGB image with a reference of as many pixels: `compare_channels` on R, G, B.
@@ -185,7 +182,11 @@ fn colour_scale_max(errors: &[f64]) -> f64 {
     }
     let index = finite.len() - 1 - trimmed_count(finite.len());
     let (_, &mut max, _) = finite.select_nth_unstable_by(index, f64::total_cmp);
-    if max > 0.0 { max } else { 1.0 }
+    if max > 0.0 {
+        max
+    } else {
+        1.0
+    }
 }
 
 /// The metrics as an aligned table, one row per channel and a last row `all`.
@@ -193,10 +194,7 @@ fn table(names: &[String], comparison: &Comparison) -> String {
     let mut out = format!("{:<8}{:>13}{:>13}{:>13}{:>13}{:>13}\n", "channel", "RMSE", "relMSE", "relMSE-trim", "MAE", "max|a-b|");
     let rows = names.iter().map(String::as_str).zip(&comparison.channels).chain([("all", &comparison.overall)]);
     for (name, m) in rows {
-        out += &format!(
-            "{name:<8}{:>13.4e}{:>13.4e}{:>13.4e}{:>13.4e}{:>13.4e}\n",
-            m.rmse, m.rel_mse, m.rel_mse_trimmed, m.mae, m.max_abs
-        );
+        out += &format!("{name:<8}{:>13.4e}{:>13.4e}{:>13.4e}{:>13.4e}{:>13.4e}\n", m.rmse, m.rel_mse, m.rel_mse_trimmed, m.mae, m.max_abs);
     }
     out
 }
@@ -270,10 +268,8 @@ fn run(args: &Args) -> Result<bool, Error> {
     let reference = read_layer(&args.reference, layer)?;
     let reference_name = args.reference.display();
     if (image.width, image.height) != (reference.width, reference.height) {
-        let problem = format!(
-            "size {}x{} differs from the reference's {}x{} ({reference_name})",
-            image.width, image.height, reference.width, reference.height
-        );
+        let problem =
+            format!("size {}x{} differs from the reference's {}x{} ({reference_name})", image.width, image.height, reference.width, reference.height);
         return Err(Error::at(&args.image, problem));
     }
     if image.names != reference.names {
@@ -287,13 +283,7 @@ fn run(args: &Args) -> Result<bool, Error> {
     }
     let (a, b) = (image.slices(), reference.slices());
     let comparison = compare_channels(&a, &b);
-    println!(
-        "{} against reference {reference_name}: {}, {}x{}",
-        args.image.display(),
-        describe_layer(layer),
-        image.width,
-        image.height
-    );
+    println!("{} against reference {reference_name}: {}, {}x{}", args.image.display(), describe_layer(layer), image.width, image.height);
     print!("{}", table(&reference.names, &comparison));
     if let Some(ssim) = rgb_ssim(&image, &reference) {
         println!("SSIM {ssim:.6} (sRGB luminance, 11×11 Gaussian window)");
@@ -325,7 +315,8 @@ fn rgb_ssim(image: &Layer, reference: &Layer) -> Option<f64> {
     if image.names != ["R", "G", "B"] {
         return None;
     }
-    let pixels = |l: &Layer| -> Vec<Vec3A> { (0..l.width * l.height).map(|i| Vec3A::new(l.channels[0][i], l.channels[1][i], l.channels[2][i])).collect() };
+    let pixels =
+        |l: &Layer| -> Vec<Vec3A> { (0..l.width * l.height).map(|i| Vec3A::new(l.channels[0][i], l.channels[1][i], l.channels[2][i])).collect() };
     crate::ssim::ssim(&pixels(image), &pixels(reference), image.width, image.height)
 }
 
@@ -448,7 +439,24 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("fastpt-compare-layers-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("layers.exr");
-        let main = ["R", "G", "B", "A", "stderr.R", "stderr.G", "stderr.B", "spp.Y", "light.key.R", "light.key.G", "light.key.B", "normal.X", "normal.Y", "normal.Z", "uv.U", "uv.V"];
+        let main = [
+            "R",
+            "G",
+            "B",
+            "A",
+            "stderr.R",
+            "stderr.G",
+            "stderr.B",
+            "spp.Y",
+            "light.key.R",
+            "light.key.G",
+            "light.key.B",
+            "normal.X",
+            "normal.Y",
+            "normal.Z",
+            "uv.U",
+            "uv.V",
+        ];
         write_parts(&path, (3, 2), &[(None, &main)]);
         let names = |layer: &str| read_layer(&path, layer).unwrap().names;
         assert_eq!(names(""), ["R", "G", "B"], "alpha is not compared");

@@ -132,10 +132,8 @@ pub const CSV_HEADER: &str = "variant,budget,seconds,spp,rmse,relmse,relmse_trim
 fn csv(rows: &[Row]) -> String {
     let mut out = format!("{CSV_HEADER}\n");
     for r in rows {
-        out += &format!(
-            "{},{},{:.6},{:.3},{:e},{:e},{:e},{:.6}\n",
-            r.variant, r.budget, r.seconds, r.spp, r.rmse, r.rel_mse, r.rel_mse_trimmed, r.ssim
-        );
+        out +=
+            &format!("{},{},{:.6},{:.3},{:e},{:e},{:e},{:.6}\n", r.variant, r.budget, r.seconds, r.spp, r.rmse, r.rel_mse, r.rel_mse_trimmed, r.ssim);
     }
     out
 }
@@ -205,7 +203,8 @@ fn split(args: &[String]) -> (Vec<String>, Vec<String>) {
 /// Render flags through `Cli`, with a repeated flag overriding the earlier one.
 fn parse_render(argv: &[String]) -> Result<Options, String> {
     let command = Cli::command();
-    let matches = command.try_get_matches_from(std::iter::once("fastpt".to_string()).chain(argv.iter().cloned())).map_err(|e| cli::clap_message(&e))?;
+    let matches =
+        command.try_get_matches_from(std::iter::once("fastpt".to_string()).chain(argv.iter().cloned())).map_err(|e| cli::clap_message(&e))?;
     let cli = Cli::from_arg_matches(&matches).map_err(|e| cli::clap_message(&e))?;
     match cli.command {
         None if !cli.render.version => Ok(cli.render),
@@ -242,7 +241,8 @@ fn mean_spp(film: &Film) -> f64 {
 fn measure(variant: &Variant, budgets: &Budgets, reference: &[Vec3A]) -> Result<Vec<Row>, Error> {
     let job = &variant.job;
     let backend = build_backend(&variant.options, job)?;
-    let mut film = Accumulator::with_features(job.camera.width, job.camera.height, job.settings.features).with_exponent(crate::film::sum_exponent(job.scene.lights.brightness()));
+    let mut film = Accumulator::with_features(job.camera.width, job.camera.height, job.settings.features)
+        .with_exponent(crate::film::sum_exponent(job.scene.lights.brightness()));
     let mut seconds = 0.0;
     let list: Vec<f64> = match budgets {
         Budgets::Spp(list) => list.iter().map(|&n| n as f64).collect(),
@@ -256,7 +256,9 @@ fn measure(variant: &Variant, budgets: &Budgets, reference: &[Vec3A]) -> Result<
         };
         // A pass that overshot an earlier budget may already have used this one up.
         if settings.time.is_none_or(|t| t > 0.0) {
-            let (next, stats) = integrator::render_observed(&job.scene, &job.camera, backend.as_ref(), &settings, film, &|_| {}, &mut |_, _| ControlFlow::Continue(()))?;
+            let (next, stats) = integrator::render_observed(&job.scene, &job.camera, backend.as_ref(), &settings, film, &|_| {}, &mut |_, _| {
+                ControlFlow::Continue(())
+            })?;
             film = next;
             seconds += stats.seconds;
         }
@@ -281,7 +283,10 @@ fn measure(variant: &Variant, budgets: &Budgets, reference: &[Vec3A]) -> Result<
             rel_mse_trimmed: metrics.rel_mse_trimmed,
             ssim: crate::ssim::ssim(&mean, reference, image.width as usize, image.height as usize).unwrap_or(f64::NAN),
         };
-        println!("{:<12} budget {:<8} {:>9.3} s {:>10.1} spp  relMSE {:.4e}  RMSE {:.4e}  SSIM {:.4}", row.variant, row.budget, row.seconds, row.spp, row.rel_mse, row.rmse, row.ssim);
+        println!(
+            "{:<12} budget {:<8} {:>9.3} s {:>10.1} spp  relMSE {:.4e}  RMSE {:.4e}  SSIM {:.4}",
+            row.variant, row.budget, row.seconds, row.spp, row.rel_mse, row.rmse, row.ssim
+        );
         rows.push(row);
     }
     Ok(rows)

@@ -47,16 +47,11 @@ pub fn denoise(film: &Film, quality: DenoiseQuality) -> Result<Vec<Vec3A>, Error
         prefilter(&device, w, h, c"normal", &mut normal).map_err(|e| fail("normal prefilter", e))?;
     }
     let mut filter = oidn::RayTracing::try_new(&device).map_err(|e| fail("no RT filter", e))?;
-    filter
-        .image_dimensions(w, h)
-        .hdr(true)
-        .albedo_normal(&albedo, &normal)
-        .clean_aux(clean_aux)
-        .filter_quality(match quality {
-            DenoiseQuality::Fast => oidn::Quality::Fast,
-            DenoiseQuality::Balanced => oidn::Quality::Balanced,
-            DenoiseQuality::High => oidn::Quality::High,
-        });
+    filter.image_dimensions(w, h).hdr(true).albedo_normal(&albedo, &normal).clean_aux(clean_aux).filter_quality(match quality {
+        DenoiseQuality::Fast => oidn::Quality::Fast,
+        DenoiseQuality::Balanced => oidn::Quality::Balanced,
+        DenoiseQuality::High => oidn::Quality::High,
+    });
     // What the camera rays saw of lights is left out and added back afterwards: it has no
     // noise to remove, and OIDN blurred the light's edges (98% of the denoised Cornell box's
     // squared error was in its 134 light pixels). The difference is non-negative, as every
@@ -100,7 +95,11 @@ fn mirrored(image: &[Vec3A], width: usize, height: usize) -> Vec<Vec3A> {
     let reflect = |i: usize, n: usize| {
         let period = 2 * n;
         let j = (i + period - BORDER % period) % period;
-        if j < n { j } else { period - 1 - j }
+        if j < n {
+            j
+        } else {
+            period - 1 - j
+        }
     };
     let (w, h) = (width + 2 * BORDER, height + 2 * BORDER);
     (0..h).flat_map(|y| (0..w).map(move |x| (x, y))).map(|(x, y)| image[reflect(y, height) * width + reflect(x, width)]).collect()

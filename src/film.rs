@@ -26,7 +26,11 @@ pub const RADIANCE_LIMIT: f32 = 4294967296.0;
 /// (2^−41 to `RADIANCE_LIMIT` kept exactly) relative to it, whatever the scene's units. A
 /// scene with walls emitting 10^−30 or 10^30 renders as one emitting 1.
 pub fn sum_exponent(brightness: f32) -> i32 {
-    if brightness.is_finite() && brightness > 0.0 { (brightness as f64).log2().floor().clamp(-400.0, 400.0) as i32 } else { 0 }
+    if brightness.is_finite() && brightness > 0.0 {
+        (brightness as f64).log2().floor().clamp(-400.0, 400.0) as i32
+    } else {
+        0
+    }
 }
 
 /// A sum of reals kept exactly on the grid of multiples of 2^-64, as a 192-bit two's
@@ -78,7 +82,11 @@ impl ExactSum {
         let magnitude = if negative { ExactSum([!self.0[0], !self.0[1], !self.0[2]]).merged(&ExactSum([1, 0, 0])) } else { *self };
         let low = magnitude.0[0] as u128 | (magnitude.0[1] as u128) << 64;
         let value = magnitude.0[2] as f64 * 18446744073709551616.0 + low as f64 / 18446744073709551616.0;
-        if negative { -value } else { value }
+        if negative {
+            -value
+        } else {
+            value
+        }
     }
 }
 
@@ -106,7 +114,11 @@ impl Moments {
     }
 
     pub fn mean(&self) -> DVec3 {
-        if self.count == 0 { DVec3::ZERO } else { self.sum / self.count as f64 }
+        if self.count == 0 {
+            DVec3::ZERO
+        } else {
+            self.sum / self.count as f64
+        }
     }
 
     /// The unbiased sample variance per channel (zero below two samples).
@@ -481,7 +493,11 @@ fn write_exr(film: &Film, path: &Path, aovs: &[Aov]) -> Result<(), String> {
     use exr::prelude::*;
     let plane = |name: &str, values: Vec<f32>| AnyChannel::new(name, FlatSamples::F32(values));
     let rgb = |prefix: &str, pixels: &[Vec3A], f: fn(f32) -> f32| -> Vec<AnyChannel<FlatSamples>> {
-        ["R", "G", "B"].iter().enumerate().map(|(c, channel)| plane(&format!("{prefix}{channel}"), pixels.iter().map(|p| f(p[c])).collect())).collect()
+        ["R", "G", "B"]
+            .iter()
+            .enumerate()
+            .map(|(c, channel)| plane(&format!("{prefix}{channel}"), pixels.iter().map(|p| f(p[c])).collect()))
+            .collect()
     };
     let mut channels: SmallVec<[AnyChannel<FlatSamples>; 4]> = rgb("", &film.mean, |v| v).into();
     if let Some(noisy) = &film.noisy {
@@ -500,7 +516,10 @@ fn write_exr(film: &Film, path: &Path, aovs: &[Aov]) -> Result<(), String> {
                 match aov {
                     Aov::Albedo => channels.extend(rgb("albedo.", &features.albedo, |v| v)),
                     Aov::Normal => channels.extend(
-                        ["X", "Y", "Z"].iter().enumerate().map(|(c, n)| plane(&format!("normal.{n}"), features.normal.iter().map(|v| v[c]).collect())),
+                        ["X", "Y", "Z"]
+                            .iter()
+                            .enumerate()
+                            .map(|(c, n)| plane(&format!("normal.{n}"), features.normal.iter().map(|v| v[c]).collect())),
                     ),
                     _ => channels.push(plane("depth.Z", features.depth.clone())),
                 }
@@ -519,8 +538,7 @@ fn write_png(film: &Film, path: &Path, exposure: f32) -> Result<(), String> {
     let scale = exposure.exp2();
     let encode = |v: f32| (linear_to_srgb((v * scale).clamp(0.0, 1.0)) * 255.0 + 0.5) as u8;
     let bytes: Vec<u8> = film.mean.iter().flat_map(|m| [encode(m.x), encode(m.y), encode(m.z)]).collect();
-    image::save_buffer_with_format(path, &bytes, film.width, film.height, image::ColorType::Rgb8, image::ImageFormat::Png)
-        .map_err(|e| e.to_string())
+    image::save_buffer_with_format(path, &bytes, film.width, film.height, image::ColorType::Rgb8, image::ImageFormat::Png).map_err(|e| e.to_string())
 }
 
 /// One layer of an EXR: the channels `compare` measures and tests read, each row-major with
@@ -542,7 +560,11 @@ impl Layer {
 }
 
 pub(crate) fn describe_layer(name: &str) -> String {
-    if name.is_empty() { "main layer".into() } else { format!("layer `{name}`") }
+    if name.is_empty() {
+        "main layer".into()
+    } else {
+        format!("layer `{name}`")
+    }
 }
 
 /// Reads layer `name` of the EXR at `path`; "" is the main layer. A channel's layer is its
@@ -664,7 +686,13 @@ mod tests {
         let (width, height) = (512, 320);
         let n = (width * height) as usize;
         let mean = (0..n)
-            .map(|i| if (i % width as usize / 64 + i / width as usize / 64).is_multiple_of(2) { Vec3A::ONE } else { Vec3A::splat((i as f32 * 0.37).sin()) })
+            .map(|i| {
+                if (i % width as usize / 64 + i / width as usize / 64).is_multiple_of(2) {
+                    Vec3A::ONE
+                } else {
+                    Vec3A::splat((i as f32 * 0.37).sin())
+                }
+            })
             .collect();
         let film = Film { width, height, variance_of_mean: vec![DVec3::ZERO; n], mean, spp: vec![16; n], features: None, noisy: None };
         let dir = std::env::temp_dir().join(format!("fastpt-film-bytes-{}", std::process::id()));
@@ -688,11 +716,22 @@ mod tests {
     #[test]
     fn exact_sums_do_not_depend_on_order_or_grouping() {
         // Terms of every magnitude the grid holds and below it, both signs.
-        let terms: Vec<f64> = (0..4000).map(|i| {
-            let x = ((i as f64 * 0.618_033_988_7).fract() - 0.3) * 2f64.powi(i % 97 - 70);
-            if i % 11 == 0 { -x } else { x }
-        }).collect();
-        let sum = |ts: &[f64]| ts.iter().fold(ExactSum::default(), |mut s, &t| { s.add(t); s });
+        let terms: Vec<f64> = (0..4000)
+            .map(|i| {
+                let x = ((i as f64 * 0.618_033_988_7).fract() - 0.3) * 2f64.powi(i % 97 - 70);
+                if i % 11 == 0 {
+                    -x
+                } else {
+                    x
+                }
+            })
+            .collect();
+        let sum = |ts: &[f64]| {
+            ts.iter().fold(ExactSum::default(), |mut s, &t| {
+                s.add(t);
+                s
+            })
+        };
         let forward = sum(&terms);
         let mut reversed = terms.clone();
         reversed.reverse();
@@ -764,7 +803,12 @@ mod tests {
         assert!((pooled[0].x - (0.0 + 2.0 + 6.0 + 8.0) / 4.0).abs() < 1e-9);
         assert!((pooled[1].x - 30.0 / 6.0).abs() < 1e-9);
         assert!((pooled[5].x - (2.0 + 4.0 + 8.0 + 10.0) / 4.0).abs() < 1e-9);
-        let acc = Accumulator { width: 3, height: 2, pixels: buffers.iter().map(|&m| PixelSums { estimate: m, ..PixelSums::default() }).collect(), features: None };
+        let acc = Accumulator {
+            width: 3,
+            height: 2,
+            pixels: buffers.iter().map(|&m| PixelSums { estimate: m, ..PixelSums::default() }).collect(),
+            features: None,
+        };
         let film = acc.film(Estimator::EstimateBuffer);
         assert!((film.variance_of_mean[0].x as f64 - pooled[0].x / 2.0).abs() < 1e-6, "pooled variance over the pixel's own count");
     }

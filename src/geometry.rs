@@ -71,7 +71,11 @@ impl Origins {
     /// The origin on `w`'s side of the surface (the front side for a tangent `w`).
     #[inline]
     pub fn towards(&self, w: Vec3A) -> Vec3A {
-        if w.dot(self.n) < 0.0 { self.back } else { self.front }
+        if w.dot(self.n) < 0.0 {
+            self.back
+        } else {
+            self.front
+        }
     }
 }
 

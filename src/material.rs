@@ -77,7 +77,9 @@ pub struct ImageTexture {
 impl ImageTexture {
     pub fn load(path: &Path) -> Result<ImageTexture, Error> {
         let cannot_read = |e: image::ImageError| match e {
-            image::ImageError::Limits(_) => Error::at(path, format!("texture too large: decoding it needs more than {} MiB", MAX_TEXTURE_BYTES >> 20)),
+            image::ImageError::Limits(_) => {
+                Error::at(path, format!("texture too large: decoding it needs more than {} MiB", MAX_TEXTURE_BYTES >> 20))
+            }
             e => Error::at(path, format!("cannot read texture: {e}")),
         };
         let mut reader = image::ImageReader::open(path).map_err(|e| cannot_read(e.into()))?;
@@ -93,10 +95,7 @@ impl ImageTexture {
             return Err(Error::at(path, "texture has no pixels"));
         }
         let lut: Vec<f32> = (0..256).map(|i| srgb_to_linear(i as f32 / 255.0)).collect();
-        let texels = rgb
-            .pixels()
-            .map(|p| Vec3A::new(lut[p[0] as usize], lut[p[1] as usize], lut[p[2] as usize]))
-            .collect();
+        let texels = rgb.pixels().map(|p| Vec3A::new(lut[p[0] as usize], lut[p[1] as usize], lut[p[2] as usize])).collect();
         Ok(ImageTexture { width, height, texels })
     }
 
@@ -121,11 +120,19 @@ impl ImageTexture {
 }
 
 pub fn srgb_to_linear(v: f32) -> f32 {
-    if v <= 0.04045 { v / 12.92 } else { ((v + 0.055) / 1.055).powf(2.4) }
+    if v <= 0.04045 {
+        v / 12.92
+    } else {
+        ((v + 0.055) / 1.055).powf(2.4)
+    }
 }
 
 pub fn linear_to_srgb(v: f32) -> f32 {
-    if v <= 0.003_130_8 { 12.92 * v } else { 1.055 * v.powf(1.0 / 2.4) - 0.055 }
+    if v <= 0.003_130_8 {
+        12.92 * v
+    } else {
+        1.055 * v.powf(1.0 / 2.4) - 0.055
+    }
 }
 
 /// The kind of surface. Only its diffuse colour can be textured.
@@ -152,11 +159,7 @@ pub struct Material {
 /// The material of faces without `usemtl`: Lambertian with albedo `DEFAULT_ALBEDO`.
 impl Default for Material {
     fn default() -> Material {
-        let surface = Surface::Phong {
-            kd: Texture::Constant(Vec3A::splat(DEFAULT_ALBEDO)),
-            ks: Vec3A::ZERO,
-            exponent: DEFAULT_SHININESS,
-        };
+        let surface = Surface::Phong { kd: Texture::Constant(Vec3A::splat(DEFAULT_ALBEDO)), ks: Vec3A::ZERO, exponent: DEFAULT_SHININESS };
         Material::new("(default)".into(), surface, None)
     }
 }
@@ -177,9 +180,7 @@ impl Material {
         let surface = match m.illumination_model {
             Some(0 | 1) => Surface::Phong { kd, ks: Vec3A::ZERO, exponent },
             Some(3 | 5 | 8) => Surface::DiffuseMirror { kd, ks },
-            Some(4 | 6 | 7 | 9) => {
-                Surface::Dielectric { eta: m.optical_density.filter(|&ni| ni > 0.0).unwrap_or(DEFAULT_IOR) }
-            }
+            Some(4 | 6 | 7 | 9) => Surface::Dielectric { eta: m.optical_density.filter(|&ni| ni > 0.0).unwrap_or(DEFAULT_IOR) },
             _ if exponent > MIRROR_SHININESS => Surface::DiffuseMirror { kd, ks },
             _ => Surface::Phong { kd, ks, exponent },
         };
@@ -290,9 +291,7 @@ mod tests {
         assert_eq!(bsdf_of(mtl(Some(7), None, None, None, Some(0.0))), Bsdf::Dielectric { eta: DEFAULT_IOR });
         assert_eq!(bsdf_of(mtl(Some(7), None, None, None, Some(1.0))), Bsdf::Dielectric { eta: 1.0 });
         // Kd + Ks = 1.5 in red: both are divided by 1.5.
-        let Bsdf::Phong { kd, ks, .. } = bsdf_of(mtl(Some(2), Some([0.9, 0.3, 0.3]), Some([0.6; 3]), Some(10.0), None)) else {
-            panic!("not Phong")
-        };
+        let Bsdf::Phong { kd, ks, .. } = bsdf_of(mtl(Some(2), Some([0.9, 0.3, 0.3]), Some([0.6; 3]), Some(10.0), None)) else { panic!("not Phong") };
         assert!((kd - Vec3A::new(0.6, 0.2, 0.2)).abs().max_element() < 1e-6 && (ks - Vec3A::splat(0.4)).abs().max_element() < 1e-6);
     }
 
@@ -312,9 +311,8 @@ mod tests {
     #[test]
     fn only_textured_diffuse_surfaces_use_uv() {
         let image = Arc::new(ImageTexture::from_texels(2, 1, vec![Vec3A::X, Vec3A::Y]));
-        let textured = |illum| {
-            Material::from_desc(&MaterialDesc { mtl: mtl(Some(illum), None, None, None, None), diffuse_texture: Some(image.clone()) })
-        };
+        let textured =
+            |illum| Material::from_desc(&MaterialDesc { mtl: mtl(Some(illum), None, None, None, None), diffuse_texture: Some(image.clone()) });
         assert!(textured(2).uses_uv() && textured(3).uses_uv());
         assert!(!textured(7).uses_uv(), "glass ignores map_Kd");
         assert_eq!(*textured(2).bsdf(Vec2::new(0.25, 0.5)), Bsdf::lambertian(Vec3A::X));

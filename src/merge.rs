@@ -41,7 +41,10 @@ fn check(parts: &[(PathBuf, Header)]) -> Result<(Vec<usize>, Vec<String>), Error
             return Err(Error::at(path, format!("seed {} differs from {first_name}'s {}", h.seed, first.seed)));
         }
         if h.hash != first.hash {
-            return Err(Error::at(path, format!("rendered from other scene files or settings than {first_name} (image hash {:032x}, not {:032x})", h.hash, first.hash)));
+            return Err(Error::at(
+                path,
+                format!("rendered from other scene files or settings than {first_name} (image hash {:032x}, not {:032x})", h.hash, first.hash),
+            ));
         }
     }
     let mut order: Vec<usize> = (0..parts.len()).collect();

@@ -22,7 +22,11 @@ fn register_font() -> Result<(), Error> {
     // plotters keeps registered fonts in a process-wide table; once is enough.
     static REGISTERED: OnceLock<bool> = OnceLock::new();
     let ok = *REGISTERED.get_or_init(|| plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular()).is_ok());
-    if ok { Ok(()) } else { Err(Error::msg("the embedded DejaVu Sans font does not load")) }
+    if ok {
+        Ok(())
+    } else {
+        Err(Error::msg("the embedded DejaVu Sans font does not load"))
+    }
 }
 
 /// Viridis at `t` in [0, 1] (clamped): perceptually uniform, monotonic in lightness (so it
@@ -38,15 +42,10 @@ pub fn write_png(path: &Path, (width, height): (u32, u32), draw: impl FnOnce(&Ca
     let mut buffer = vec![0u8; width as usize * height as usize * 3];
     {
         let canvas = BitMapBackend::with_buffer(&mut buffer, (width, height)).into_drawing_area();
-        canvas
-            .fill(&WHITE)
-            .and_then(|()| draw(&canvas))
-            .and_then(|()| canvas.present())
-            .map_err(|e| Error::at(path, format!("cannot draw: {e}")))?;
+        canvas.fill(&WHITE).and_then(|()| draw(&canvas)).and_then(|()| canvas.present()).map_err(|e| Error::at(path, format!("cannot draw: {e}")))?;
     }
     film::write_atomically(path, |temp| {
-        image::save_buffer_with_format(temp, &buffer, width, height, image::ColorType::Rgb8, image::ImageFormat::Png)
-            .map_err(|e| e.to_string())
+        image::save_buffer_with_format(temp, &buffer, width, height, image::ColorType::Rgb8, image::ImageFormat::Png).map_err(|e| e.to_string())
     })
 }
 
@@ -146,10 +145,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("fastpt-plot-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("p.png");
-        write_png(&path, (64, 32), |canvas| {
-            canvas.draw_text("Ag", &(FONT, 20).into_font().color(&BLACK), (4, 4))
-        })
-        .unwrap();
+        write_png(&path, (64, 32), |canvas| canvas.draw_text("Ag", &(FONT, 20).into_font().color(&BLACK), (4, 4))).unwrap();
         let img = image::open(&path).unwrap().to_rgb8();
         assert_eq!(img.dimensions(), (64, 32));
         // The embedded font drew something dark on the white canvas.

@@ -31,7 +31,13 @@ impl Bar {
             ProgressBar::hidden()
         };
         let fixed = settings.time.is_none() && settings.adaptive.is_none();
-        Bar { bar, start: Instant::now(), total_samples: fixed.then(|| pixels * settings.spp as u64), time: settings.time, samples: AtomicU64::new(0) }
+        Bar {
+            bar,
+            start: Instant::now(),
+            total_samples: fixed.then(|| pixels * settings.spp as u64),
+            time: settings.time,
+            samples: AtomicU64::new(0),
+        }
     }
 
     fn set_fraction(&self, fraction: f64) {

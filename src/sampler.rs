@@ -46,7 +46,10 @@ pub struct SampleStream(Stream);
 enum Stream {
     Independent(Rng),
     /// The sample index is kept bit-reversed: the index shuffle works in that order.
-    Sobol { pixel_key: u64, reversed_index: u32 },
+    Sobol {
+        pixel_key: u64,
+        reversed_index: u32,
+    },
 }
 
 impl SampleStream {
@@ -137,8 +140,7 @@ fn unit(bits: u32) -> f32 {
 mod tests {
     use super::*;
     use crate::integrator::wavefront::{
-        CAMERA_DIMS, DIMS_PER_VERTEX, DIM_BSDF_DIR, DIM_BSDF_LOBE, DIM_JITTER, DIM_LIGHT_POINT, DIM_LIGHT_SELECT,
-        DIM_ROULETTE,
+        CAMERA_DIMS, DIMS_PER_VERTEX, DIM_BSDF_DIR, DIM_BSDF_LOBE, DIM_JITTER, DIM_LIGHT_POINT, DIM_LIGHT_SELECT, DIM_ROULETTE,
     };
     use crate::testing::{chi2_discrete, sidak_alpha, DEFAULT_ALPHA};
 
@@ -173,7 +175,11 @@ mod tests {
 
     /// A draw's values, 2-D or not (then the second is 0).
     fn value(stream: &SampleStream, draw: Draw) -> [f32; 2] {
-        if draw.two_d { stream.get2(draw.dim) } else { [stream.get(draw.dim), 0.0] }
+        if draw.two_d {
+            stream.get2(draw.dim)
+        } else {
+            [stream.get(draw.dim), 0.0]
+        }
     }
 
     fn in_unit_interval(v: [f32; 2]) -> bool {
@@ -252,8 +258,7 @@ mod tests {
             for draw in draws() {
                 for k in 0..=10u32 {
                     for block in [0u32, 1, 3, 1000] {
-                        let points: Vec<[f32; 2]> =
-                            (0..1u32 << k).map(|i| value(&Sampler::Sobol.stream(key, (block << k) + i), draw)).collect();
+                        let points: Vec<[f32; 2]> = (0..1u32 << k).map(|i| value(&Sampler::Sobol.stream(key, (block << k) + i), draw)).collect();
                         let shapes = if draw.two_d { 0..=k } else { k..=k };
                         for a in shapes {
                             let (nx, ny) = (1usize << a, 1usize << (k - a));

@@ -91,7 +91,11 @@ pub fn balance_weight(this: Pdf, other: impl FnOnce() -> f32) -> f32 {
         Pdf::Discrete(_) => 1.0,
         Pdf::SolidAngle(p) => {
             let w = p / (p + other());
-            if w.is_finite() { w } else { 0.0 }
+            if w.is_finite() {
+                w
+            } else {
+                0.0
+            }
         }
         Pdf::Area(_) => unreachable!("area densities are converted to solid angle before MIS"),
     }
@@ -108,7 +112,11 @@ pub fn sin_cos_turn(u: f32) -> (f32, f32) {
     // k ∈ {0, 1, 2, 3, 4}; rotating by k·π/2 maps (c, s) to (c, s), (−s, c), (−c, −s), (s, −c).
     let k = k as u32;
     let (c, s) = if k & 1 == 1 { (-s, c) } else { (c, s) };
-    if k & 2 == 2 { (-s, -c) } else { (s, c) }
+    if k & 2 == 2 {
+        (-s, -c)
+    } else {
+        (s, c)
+    }
 }
 
 /// sin φ and cos φ for |φ| ≤ π/4: Cephes' single-precision minimax polynomials (about 1 ulp).
@@ -212,8 +220,8 @@ impl Distribution1D {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use glam::Vec2;
     use crate::testing::{chi2_discrete, SphericalChi2};
+    use glam::Vec2;
 
     #[test]
     fn rng_is_uniform_and_keyed() {
@@ -272,17 +280,13 @@ mod tests {
 
     #[test]
     fn cosine_hemisphere_matches_its_pdf() {
-        let report = SphericalChi2::default().run(
-            |u| Some(square_to_cosine_hemisphere(u)),
-            |w| cosine_hemisphere_pdf(w.z) as f64,
-        );
+        let report = SphericalChi2::default().run(|u| Some(square_to_cosine_hemisphere(u)), |w| cosine_hemisphere_pdf(w.z) as f64);
         assert!(report.passed, "{report:?}");
     }
 
     #[test]
     fn uniform_sphere_matches_its_pdf() {
-        let report = SphericalChi2::default()
-            .run(|u| Some(square_to_uniform_sphere(u)), |_| UNIFORM_SPHERE_PDF as f64);
+        let report = SphericalChi2::default().run(|u| Some(square_to_uniform_sphere(u)), |_| UNIFORM_SPHERE_PDF as f64);
         assert!(report.passed, "{report:?}");
     }
 

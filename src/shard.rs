@@ -18,7 +18,11 @@ pub fn parse_samples(s: &str) -> Result<Range<u32>, String> {
     let (a, b) = s.split_once("..").ok_or_else(|| format!("`{s}` is not a range A..B"))?;
     let number = |v: &str| v.trim().parse::<u32>().map_err(|_| format!("`{v}` in `{s}` is not a sample index"));
     let (a, b) = (number(a)?, number(b)?);
-    if a < b { Ok(a..b) } else { Err(format!("`{s}` is empty: A..B needs A < B")) }
+    if a < b {
+        Ok(a..b)
+    } else {
+        Err(format!("`{s}` is empty: A..B needs A < B"))
+    }
 }
 
 /// How a render in parts runs: where its samples start and end, what it writes and when.
@@ -39,7 +43,10 @@ pub fn image_hash(options: &Options, job: &Job) -> Result<u128, Error> {
     hash.update(env!("CARGO_PKG_VERSION").as_bytes());
     hash.update_files(&job.sources)?;
     let s = &job.settings;
-    let settings = format!("{:?}", (s.max_depth, s.rr_depth, s.strategy, s.sampler, options.light_select, options.backend, options.embree_quality, options.robust));
+    let settings = format!(
+        "{:?}",
+        (s.max_depth, s.rr_depth, s.strategy, s.sampler, options.light_select, options.backend, options.embree_quality, options.robust)
+    );
     let lights = format!("{:?}", (&options.point_light, &options.spot_light, &options.dir_light, options.environment));
     for part in [format!("{:?}", job.camera), settings, lights] {
         hash.update(part.as_bytes());
@@ -53,7 +60,13 @@ pub fn plan(options: &Options, job: &mut Job) -> Result<Option<Plan>, Error> {
     if options.samples.is_none() && options.state.is_none() && options.resume.is_none() && options.checkpoint.is_none() {
         return Ok(None);
     }
-    let flag = if options.samples.is_some() { "--samples" } else if options.resume.is_some() { "--resume" } else { "--state" };
+    let flag = if options.samples.is_some() {
+        "--samples"
+    } else if options.resume.is_some() {
+        "--resume"
+    } else {
+        "--state"
+    };
     if options.checkpoint.is_some() && options.state.is_none() {
         return Err(Error::msg("--checkpoint needs --state FILE to write its checkpoints to"));
     }
@@ -61,7 +74,9 @@ pub fn plan(options: &Options, job: &mut Job) -> Result<Option<Plan>, Error> {
         return Err(Error::msg("--samples needs --state FILE: a shard is merged from its state by `fastpt merge`"));
     }
     if job.settings.adaptive.is_some() {
-        return Err(Error::msg(format!("{flag} renders every pixel uniformly: it cannot be combined with --target-error (a render state keeps no adaptive statistics)")));
+        return Err(Error::msg(format!(
+            "{flag} renders every pixel uniformly: it cannot be combined with --target-error (a render state keeps no adaptive statistics)"
+        )));
     }
     if job.settings.time.is_some() && (options.samples.is_some() || options.resume.is_some()) {
         return Err(Error::msg(format!("{flag} renders a fixed sample range: it cannot be combined with --time")));
@@ -90,7 +105,10 @@ pub fn plan(options: &Options, job: &mut Job) -> Result<Option<Plan>, Error> {
                 return mismatch(format!("its seed is {}, this render's {}", found.seed, header.seed));
             }
             if found.hash != header.hash {
-                return mismatch(format!("it was rendered from other scene files or settings (image hash {:032x}, here {:032x})", found.hash, header.hash));
+                return mismatch(format!(
+                    "it was rendered from other scene files or settings (image hash {:032x}, here {:032x})",
+                    found.hash, header.hash
+                ));
             }
             let end = job.settings.spp;
             if end < found.samples.end {

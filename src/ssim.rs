@@ -54,11 +54,8 @@ pub fn ssim(image: &[Vec3A], reference: &[Vec3A], width: usize, height: usize) -
     let y: Vec<f64> = reference.iter().map(|&p| displayed(p)).collect();
     let product = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(a, b)| a * b).collect::<Vec<f64>>();
     let (mx, my) = (filtered(&x, width, height), filtered(&y, width, height));
-    let (xx, yy, xy) = (
-        filtered(&product(&x, &x), width, height),
-        filtered(&product(&y, &y), width, height),
-        filtered(&product(&x, &y), width, height),
-    );
+    let (xx, yy, xy) =
+        (filtered(&product(&x, &x), width, height), filtered(&product(&y, &y), width, height), filtered(&product(&x, &y), width, height));
     let n = mx.len();
     let sum: f64 = (0..n)
         .map(|i| {

@@ -160,7 +160,9 @@ fn parse_header(path: &Path, bytes: &[u8], file_len: u64) -> Result<Header, Erro
     }
     let version = u32_at(bytes, 8);
     if version != VERSION {
-        return bad(format!("render state format version {version}, but this fastpt reads version {VERSION} only: render it again with this version"));
+        return bad(format!(
+            "render state format version {version}, but this fastpt reads version {VERSION} only: render it again with this version"
+        ));
     }
     if bytes.len() < HEADER_BYTES {
         return bad(format!("truncated render state: {file_len} bytes, shorter than its header"));
@@ -241,7 +243,14 @@ pub fn read(path: &Path) -> Result<(Header, Accumulator), Error> {
             let (x, y) = (i % header.width as usize, i / header.width as usize);
             return Err(Error::at(
                 path,
-                format!("corrupt render state: pixel ({x}, {y}) holds {} + {} samples, not the {decision} + {} of samples {}..{}", p.decision.count, p.estimate.count, count - decision, header.samples.start, header.samples.end),
+                format!(
+                    "corrupt render state: pixel ({x}, {y}) holds {} + {} samples, not the {decision} + {} of samples {}..{}",
+                    p.decision.count,
+                    p.estimate.count,
+                    count - decision,
+                    header.samples.start,
+                    header.samples.end
+                ),
             ));
         }
     }
@@ -280,7 +289,10 @@ mod tests {
         assert_eq!(read_header, header);
         // The sums the state keeps; cubes and fourth powers (adaptive sampling's) it does not.
         for (a, b) in original.pixels.iter().zip(&read_film.pixels) {
-            assert_eq!((a.first, a.rays, a.decision.count, a.decision.sum, a.decision.sum_sq), (b.first, b.rays, b.decision.count, b.decision.sum, b.decision.sum_sq));
+            assert_eq!(
+                (a.first, a.rays, a.decision.count, a.decision.sum, a.decision.sum_sq),
+                (b.first, b.rays, b.decision.count, b.decision.sum, b.decision.sum_sq)
+            );
             assert_eq!((a.estimate.count, a.estimate.sum, a.estimate.sum_sq), (b.estimate.count, b.estimate.sum, b.estimate.sum_sq));
         }
         let good = std::fs::read(&path).unwrap();

@@ -57,10 +57,7 @@ pub fn ln_gamma(x: f64) -> f64 {
     } else {
         let x = x - 1.0;
         let t = x + 7.5;
-        let sum = C[1..]
-            .iter()
-            .enumerate()
-            .fold(C[0], |s, (i, c)| s + c / (x + (i + 1) as f64));
+        let sum = C[1..].iter().enumerate().fold(C[0], |s, (i, c)| s + c / (x + (i + 1) as f64));
         0.5 * (2.0 * PI).ln() + (x + 0.5) * t.ln() - t + sum.ln()
     }
 }
@@ -202,19 +199,10 @@ impl Chi2Outcome {
 /// instead of being dropped. Cells with zero expectation and no observations
 /// are ignored. Panics if the slices differ in length.
 pub fn chi2_test(observed: &[f64], expected: &[f64], min_expected: f64) -> Chi2Outcome {
-    assert_eq!(
-        observed.len(),
-        expected.len(),
-        "chi2_test: observed and expected differ in length"
-    );
+    assert_eq!(observed.len(), expected.len(), "chi2_test: observed and expected differ in length");
     let invalid = |v: f64| !(v.is_finite() && v >= 0.0);
     if observed.iter().chain(expected).any(|&v| invalid(v)) {
-        return Chi2Outcome {
-            statistic: f64::NAN,
-            dof: 0,
-            p_value: f64::NAN,
-            pooled_cells: 0,
-        };
+        return Chi2Outcome { statistic: f64::NAN, dof: 0, p_value: f64::NAN, pooled_cells: 0 };
     }
     let mut order: Vec<usize> = (0..expected.len()).filter(|&i| expected[i] > 0.0).collect();
     order.sort_by(|&i, &j| expected[i].total_cmp(&expected[j]));
@@ -244,27 +232,15 @@ pub fn chi2_test(observed: &[f64], expected: &[f64], min_expected: f64) -> Chi2O
     }
 
     let dof = cells.len().saturating_sub(1);
-    let impossible = observed
-        .iter()
-        .zip(expected)
-        .any(|(&o, &e)| e == 0.0 && o > 0.0);
+    let impossible = observed.iter().zip(expected).any(|(&o, &e)| e == 0.0 && o > 0.0);
     let (statistic, p_value) = if impossible {
         (f64::INFINITY, 0.0)
     } else {
         let statistic: f64 = cells.iter().map(|&(o, e)| (o - e) * (o - e) / e).sum();
-        let p_value = if dof == 0 {
-            f64::NAN
-        } else {
-            chi2_sf(statistic, dof as f64)
-        };
+        let p_value = if dof == 0 { f64::NAN } else { chi2_sf(statistic, dof as f64) };
         (statistic, p_value)
     };
-    Chi2Outcome {
-        statistic,
-        dof,
-        p_value,
-        pooled_cells,
-    }
+    Chi2Outcome { statistic, dof, p_value, pooled_cells }
 }
 
 /// χ² test of how often each of a finite set of outcomes was drawn in `n`
@@ -290,10 +266,7 @@ pub struct Pcg32 {
 impl Pcg32 {
     /// Generator for `seed` on PCG's default stream.
     pub fn new(seed: u64) -> Self {
-        let mut rng = Pcg32 {
-            state: 0,
-            inc: (0xda3e_39cb_94b9_5bdb << 1) | 1,
-        };
+        let mut rng = Pcg32 { state: 0, inc: (0xda3e_39cb_94b9_5bdb << 1) | 1 };
         rng.next_u32();
         rng.state = rng.state.wrapping_add(seed);
         rng.next_u32();
@@ -302,9 +275,7 @@ impl Pcg32 {
 
     pub fn next_u32(&mut self) -> u32 {
         let old = self.state;
-        self.state = old
-            .wrapping_mul(6_364_136_223_846_793_005)
-            .wrapping_add(self.inc);
+        self.state = old.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(self.inc);
         ((((old >> 18) ^ old) >> 27) as u32).rotate_right((old >> 59) as u32)
     }
 
@@ -360,19 +331,14 @@ pub struct Grid {
 
 impl Grid {
     fn cell_size(&self) -> [f64; 2] {
-        [
-            (self.u[1] - self.u[0]) / self.cols as f64,
-            (self.v[1] - self.v[0]) / self.rows as f64,
-        ]
+        [(self.u[1] - self.u[0]) / self.cols as f64, (self.v[1] - self.v[0]) / self.rows as f64]
     }
 
     /// Row-major cell containing a parameter point; points on or just past an
     /// edge go to the nearest cell.
     pub fn cell_of(&self, uv: [f64; 2]) -> usize {
         // `as usize` saturates negative values to 0.
-        let bin = |x: f64, [lo, hi]: [f64; 2], n: usize| {
-            (((x - lo) / (hi - lo) * n as f64) as usize).min(n - 1)
-        };
+        let bin = |x: f64, [lo, hi]: [f64; 2], n: usize| (((x - lo) / (hi - lo) * n as f64) as usize).min(n - 1);
         bin(uv[1], self.v, self.rows) * self.cols + bin(uv[0], self.u, self.cols)
     }
 
@@ -380,10 +346,7 @@ impl Grid {
     pub fn cell_origin(&self, cell: usize) -> [f64; 2] {
         let size = self.cell_size();
         let (row, col) = (cell / self.cols, cell % self.cols);
-        [
-            self.u[0] + col as f64 * size[0],
-            self.v[0] + row as f64 * size[1],
-        ]
+        [self.u[0] + col as f64 * size[0], self.v[0] + row as f64 * size[1]]
     }
 }
 
@@ -465,11 +428,7 @@ impl fmt::Display for Chi2Report {
             self.alpha,
             o.pooled_cells
         )?;
-        writeln!(
-            f,
-            "pdf integral {:.6}, accepted fraction {:.6}",
-            self.integral, self.accepted_fraction
-        )?;
+        writeln!(f, "pdf integral {:.6}, accepted fraction {:.6}", self.integral, self.accepted_fraction)?;
         for problem in &self.problems {
             writeln!(f, "problem: {problem}")?;
         }
@@ -492,10 +451,7 @@ struct Settings {
 /// Plain 3×3-node Simpson estimate over a rectangle of size `size`.
 fn simpson9(f3: &[[f64; 3]; 3], size: [f64; 2]) -> f64 {
     const W: [f64; 3] = [1.0, 4.0, 1.0];
-    let sum: f64 = (0..3)
-        .flat_map(|j| (0..3).map(move |i| (j, i)))
-        .map(|(j, i)| W[j] * W[i] * f3[j][i])
-        .sum();
+    let sum: f64 = (0..3).flat_map(|j| (0..3).map(move |i| (j, i))).map(|(j, i)| W[j] * W[i] * f3[j][i]).sum();
     sum * size[0] * size[1] / 36.0
 }
 
@@ -504,37 +460,17 @@ fn simpson9(f3: &[[f64; 3]; 3], size: [f64; 2]) -> f64 {
 /// agree with `coarse` to within `tol`, otherwise each quadrant is refined.
 /// Children get half (not a quarter) of the tolerance so that refinement along
 /// a discontinuity curve terminates.
-fn refine(
-    f: &mut impl FnMut(f64, f64) -> f64,
-    lo: [f64; 2],
-    size: [f64; 2],
-    f3: &[[f64; 3]; 3],
-    coarse: f64,
-    tol: f64,
-    depth: u32,
-) -> f64 {
+fn refine(f: &mut impl FnMut(f64, f64) -> f64, lo: [f64; 2], size: [f64; 2], f3: &[[f64; 3]; 3], coarse: f64, tol: f64, depth: u32) -> f64 {
     let mut f5 = [[0.0; 5]; 5];
     for (j, row) in f5.iter_mut().enumerate() {
         for (i, value) in row.iter_mut().enumerate() {
-            *value = if i % 2 == 0 && j % 2 == 0 {
-                f3[j / 2][i / 2]
-            } else {
-                f(
-                    lo[0] + i as f64 * size[0] / 4.0,
-                    lo[1] + j as f64 * size[1] / 4.0,
-                )
-            };
+            *value = if i % 2 == 0 && j % 2 == 0 { f3[j / 2][i / 2] } else { f(lo[0] + i as f64 * size[0] / 4.0, lo[1] + j as f64 * size[1] / 4.0) };
         }
     }
     let half = [size[0] / 2.0, size[1] / 2.0];
     let quadrants = [(0, 0), (0, 1), (1, 0), (1, 1)].map(|(qj, qi)| {
-        let q3: [[f64; 3]; 3] =
-            std::array::from_fn(|j| std::array::from_fn(|i| f5[2 * qj + j][2 * qi + i]));
-        (
-            [lo[0] + qi as f64 * half[0], lo[1] + qj as f64 * half[1]],
-            q3,
-            simpson9(&q3, half),
-        )
+        let q3: [[f64; 3]; 3] = std::array::from_fn(|j| std::array::from_fn(|i| f5[2 * qj + j][2 * qi + i]));
+        ([lo[0] + qi as f64 * half[0], lo[1] + qj as f64 * half[1]], q3, simpson9(&q3, half))
     });
     let fine: f64 = quadrants.iter().map(|q| q.2).sum();
     // False for a NaN difference or tolerance too: the caller reports bad pdf values.
@@ -542,54 +478,27 @@ fn refine(
     if !refine_further {
         return fine;
     }
-    quadrants
-        .iter()
-        .map(|(q_lo, q3, estimate)| refine(f, *q_lo, half, q3, *estimate, tol / 2.0, depth - 1))
-        .sum()
+    quadrants.iter().map(|(q_lo, q3, estimate)| refine(f, *q_lo, half, q3, *estimate, tol / 2.0, depth - 1)).sum()
 }
 
 /// ∫ f over one cell: `res × res` sub-rectangles, each refined adaptively to
 /// an error well below the cell's sampling noise (√E), at most 1e-4 relative,
 /// and never finer than 1e-3 expected samples.
-fn integrate_cell(
-    f: &mut impl FnMut(f64, f64) -> f64,
-    lo: [f64; 2],
-    size: [f64; 2],
-    res: usize,
-    samples: f64,
-) -> f64 {
+fn integrate_cell(f: &mut impl FnMut(f64, f64) -> f64, lo: [f64; 2], size: [f64; 2], res: usize, samples: f64) -> f64 {
     let lo = [lo[0] + INSET * size[0], lo[1] + INSET * size[1]];
     let scale = 1.0 / ((1.0 - 2.0 * INSET) * (1.0 - 2.0 * INSET));
-    let sub = [
-        size[0] * (1.0 - 2.0 * INSET) / res as f64,
-        size[1] * (1.0 - 2.0 * INSET) / res as f64,
-    ];
+    let sub = [size[0] * (1.0 - 2.0 * INSET) / res as f64, size[1] * (1.0 - 2.0 * INSET) / res as f64];
     let coarse: Vec<([f64; 2], [[f64; 3]; 3], f64)> = (0..res * res)
         .map(|k| {
-            let sub_lo = [
-                lo[0] + (k % res) as f64 * sub[0],
-                lo[1] + (k / res) as f64 * sub[1],
-            ];
-            let f3 = std::array::from_fn(|j| {
-                std::array::from_fn(|i| {
-                    f(
-                        sub_lo[0] + i as f64 * sub[0] / 2.0,
-                        sub_lo[1] + j as f64 * sub[1] / 2.0,
-                    )
-                })
-            });
+            let sub_lo = [lo[0] + (k % res) as f64 * sub[0], lo[1] + (k / res) as f64 * sub[1]];
+            let f3 = std::array::from_fn(|j| std::array::from_fn(|i| f(sub_lo[0] + i as f64 * sub[0] / 2.0, sub_lo[1] + j as f64 * sub[1] / 2.0)));
             (sub_lo, f3, simpson9(&f3, sub))
         })
         .collect();
     let expected_count = coarse.iter().map(|c| c.2).sum::<f64>() * scale * samples;
-    let tol_count = (0.01 * expected_count.max(1.0).sqrt())
-        .min(1e-4 * expected_count)
-        .max(1e-3);
+    let tol_count = (0.01 * expected_count.max(1.0).sqrt()).min(1e-4 * expected_count).max(1e-3);
     let tol = tol_count / (samples * scale * (res * res) as f64);
-    let integral: f64 = coarse
-        .iter()
-        .map(|(sub_lo, f3, estimate)| refine(f, *sub_lo, sub, f3, *estimate, tol, MAX_DEPTH))
-        .sum();
+    let integral: f64 = coarse.iter().map(|(sub_lo, f3, estimate)| refine(f, *sub_lo, sub, f3, *estimate, tol, MAX_DEPTH)).sum();
     integral * scale
 }
 
@@ -611,8 +520,7 @@ fn run_grid<P: Copy>(
 
     let mut rng = Pcg32::new(s.seed);
     let mut observed = vec![0.0; cells];
-    let (mut accepted, mut outside_count, mut bad_at_samples, mut zero_at_samples) =
-        (0usize, 0usize, 0usize, 0usize);
+    let (mut accepted, mut outside_count, mut bad_at_samples, mut zero_at_samples) = (0usize, 0usize, 0usize, 0usize);
     for _ in 0..s.samples {
         let Some(point) = sample(rng.next_2d()) else {
             continue;
@@ -639,17 +547,7 @@ fn run_grid<P: Copy>(
     };
     let samples = s.samples as f64;
     let (size, res) = (grid.cell_size(), s.integration_res.max(1));
-    let fractions: Vec<f64> = (0..cells)
-        .map(|cell| {
-            integrate_cell(
-                &mut density_at,
-                grid.cell_origin(cell),
-                size,
-                res,
-                samples.max(1.0),
-            )
-        })
-        .collect();
+    let fractions: Vec<f64> = (0..cells).map(|cell| integrate_cell(&mut density_at, grid.cell_origin(cell), size, res, samples.max(1.0))).collect();
     let integral: f64 = fractions.iter().sum();
     let expected: Vec<f64> = fractions.iter().map(|p| p * samples).collect();
     let outcome = chi2_test(&observed, &expected, DEFAULT_MIN_EXPECTED);
@@ -659,28 +557,17 @@ fn run_grid<P: Copy>(
         problems.push(format!("pdf is NaN, infinite or negative at {bad_at_nodes} of {evaluations} integration points"));
     }
     if bad_at_samples > 0 {
-        problems.push(format!(
-            "pdf is NaN, infinite or negative at {bad_at_samples} sampled points"
-        ));
+        problems.push(format!("pdf is NaN, infinite or negative at {bad_at_samples} sampled points"));
     }
     if zero_at_samples > 0 {
-        problems.push(format!(
-            "pdf is 0 at {zero_at_samples} sampled points (the sampler should fail there)"
-        ));
+        problems.push(format!("pdf is 0 at {zero_at_samples} sampled points (the sampler should fail there)"));
     }
     if outside_count > 0 {
         problems.push(format!("{outside_count} samples are {outside}"));
     }
-    let stray: f64 = observed
-        .iter()
-        .zip(&expected)
-        .filter(|&(_, &e)| e == 0.0)
-        .map(|(o, _)| o)
-        .sum();
+    let stray: f64 = observed.iter().zip(&expected).filter(|&(_, &e)| e == 0.0).map(|(o, _)| o).sum();
     if stray > 0.0 {
-        problems.push(format!(
-            "{stray} samples landed in cells where the pdf integrates to 0"
-        ));
+        problems.push(format!("{stray} samples landed in cells where the pdf integrates to 0"));
     }
     if integral > 1.0 + INTEGRAL_TOLERANCE {
         problems.push(format!("pdf integrates to {integral} > 1"));
@@ -728,67 +615,30 @@ pub struct SphericalChi2 {
 
 impl Default for SphericalChi2 {
     fn default() -> Self {
-        SphericalChi2 {
-            theta_bins: 32,
-            phi_bins: 64,
-            samples: 1_000_000,
-            seed: 0,
-            alpha: DEFAULT_ALPHA,
-            n_tests: 1,
-            integration_res: 4,
-        }
+        SphericalChi2 { theta_bins: 32, phi_bins: 64, samples: 1_000_000, seed: 0, alpha: DEFAULT_ALPHA, n_tests: 1, integration_res: 4 }
     }
 }
 
 impl SphericalChi2 {
     fn settings(&self) -> Settings {
-        Settings {
-            samples: self.samples,
-            seed: self.seed,
-            alpha: self.alpha,
-            n_tests: self.n_tests,
-            integration_res: self.integration_res,
-        }
+        Settings { samples: self.samples, seed: self.seed, alpha: self.alpha, n_tests: self.n_tests, integration_res: self.integration_res }
     }
 
     /// Runs the test: `sample` maps uniform `[0, 1)²` to a unit direction
     /// (or None), `pdf` is its density per steradian.
-    pub fn run(
-        &self,
-        sample: impl FnMut([f32; 2]) -> Option<Vec3A>,
-        pdf: impl Fn(Vec3A) -> f64,
-    ) -> Chi2Report {
-        let grid = Grid {
-            cols: self.phi_bins.max(1),
-            rows: self.theta_bins.max(1),
-            u: [-PI, PI],
-            v: [-1.0, 1.0],
-            names: ["phi", "cos_theta"],
-        };
+    pub fn run(&self, sample: impl FnMut([f32; 2]) -> Option<Vec3A>, pdf: impl Fn(Vec3A) -> f64) -> Chi2Report {
+        let grid = Grid { cols: self.phi_bins.max(1), rows: self.theta_bins.max(1), u: [-PI, PI], v: [-1.0, 1.0], names: ["phi", "cos_theta"] };
         let to_param = |d: Vec3A| {
             let d = d.as_dvec3();
             let len = d.length();
             // dφ dcosθ is the solid-angle measure, so the pdf needs no Jacobian.
-            ((len - 1.0).abs() <= DOMAIN_SLACK)
-                .then(|| [d.y.atan2(d.x), (d.z / len).clamp(-1.0, 1.0)])
+            ((len - 1.0).abs() <= DOMAIN_SLACK).then(|| [d.y.atan2(d.x), (d.z / len).clamp(-1.0, 1.0)])
         };
         let from_param = |[phi, cos_theta]: [f64; 2]| {
             let sin_theta = (1.0 - cos_theta * cos_theta).max(0.0).sqrt();
-            Vec3A::new(
-                (sin_theta * phi.cos()) as f32,
-                (sin_theta * phi.sin()) as f32,
-                cos_theta as f32,
-            )
+            Vec3A::new((sin_theta * phi.cos()) as f32, (sin_theta * phi.sin()) as f32, cos_theta as f32)
         };
-        run_grid(
-            grid,
-            &self.settings(),
-            sample,
-            pdf,
-            to_param,
-            from_param,
-            "not unit directions",
-        )
+        run_grid(grid, &self.settings(), sample, pdf, to_param, from_param, "not unit directions")
     }
 }
 
@@ -828,45 +678,21 @@ impl Default for PlanarChi2 {
 
 impl PlanarChi2 {
     fn settings(&self) -> Settings {
-        Settings {
-            samples: self.samples,
-            seed: self.seed,
-            alpha: self.alpha,
-            n_tests: self.n_tests,
-            integration_res: self.integration_res,
-        }
+        Settings { samples: self.samples, seed: self.seed, alpha: self.alpha, n_tests: self.n_tests, integration_res: self.integration_res }
     }
 
     /// Runs the test: `sample` maps uniform `[0, 1)²` to a point (or None),
     /// `pdf` is its density per unit area of the rectangle.
-    pub fn run(
-        &self,
-        sample: impl FnMut([f32; 2]) -> Option<Vec2>,
-        pdf: impl Fn(Vec2) -> f64,
-    ) -> Chi2Report {
+    pub fn run(&self, sample: impl FnMut([f32; 2]) -> Option<Vec2>, pdf: impl Fn(Vec2) -> f64) -> Chi2Report {
         let (lo, hi) = (self.min.as_dvec2(), self.max.as_dvec2());
-        let grid = Grid {
-            cols: self.x_bins.max(1),
-            rows: self.y_bins.max(1),
-            u: [lo.x, hi.x],
-            v: [lo.y, hi.y],
-            names: ["x", "y"],
-        };
+        let grid = Grid { cols: self.x_bins.max(1), rows: self.y_bins.max(1), u: [lo.x, hi.x], v: [lo.y, hi.y], names: ["x", "y"] };
         let slack = (hi - lo) * DOMAIN_SLACK;
         let to_param = |p: Vec2| {
             let p = p.as_dvec2();
             (p.cmpge(lo - slack).all() && p.cmple(hi + slack).all()).then_some([p.x, p.y])
         };
         let from_param = |[x, y]: [f64; 2]| Vec2::new(x as f32, y as f32);
-        run_grid(
-            grid,
-            &self.settings(),
-            sample,
-            pdf,
-            to_param,
-            from_param,
-            "outside the rectangle",
-        )
+        run_grid(grid, &self.settings(), sample, pdf, to_param, from_param, "outside the rectangle")
     }
 }
 
@@ -892,15 +718,8 @@ impl MeanEstimate {
             mean += delta / n;
             m2 += delta * (x - mean);
         }
-        let std_err = if n < 2.0 {
-            f64::NAN
-        } else {
-            (m2 / (n - 1.0) / n).sqrt()
-        };
-        MeanEstimate {
-            mean: if n == 0.0 { f64::NAN } else { mean },
-            std_err,
-        }
+        let std_err = if n < 2.0 { f64::NAN } else { (m2 / (n - 1.0) / n).sqrt() };
+        MeanEstimate { mean: if n == 0.0 { f64::NAN } else { mean }, std_err }
     }
 }
 
@@ -928,12 +747,7 @@ pub fn z_two(a: &MeanEstimate, b: &MeanEstimate) -> f64 {
 /// equal values; non-finite means or invalid variances give p = 0.
 pub fn pixel_p_value(mean_a: f64, var_a: f64, mean_b: f64, var_b: f64) -> f64 {
     let variance = var_a + var_b;
-    if !(mean_a.is_finite()
-        && mean_b.is_finite()
-        && var_a >= 0.0
-        && var_b >= 0.0
-        && variance.is_finite())
-    {
+    if !(mean_a.is_finite() && mean_b.is_finite() && var_a >= 0.0 && var_b >= 0.0 && variance.is_finite()) {
         return 0.0;
     }
     if variance == 0.0 {
@@ -974,18 +788,9 @@ impl fmt::Display for PixelZTest {
 /// variances of those means (as in Mitsuba's render regression tests): the
 /// images agree at family-wise level `alpha` if no pixel's p-value falls
 /// below the Šidák-corrected level. Panics if the slices differ in length.
-pub fn pixel_z_test(
-    mean_a: &[f64],
-    var_a: &[f64],
-    mean_b: &[f64],
-    var_b: &[f64],
-    alpha: f64,
-) -> PixelZTest {
+pub fn pixel_z_test(mean_a: &[f64], var_a: &[f64], mean_b: &[f64], var_b: &[f64], alpha: f64) -> PixelZTest {
     let n = mean_a.len();
-    assert!(
-        var_a.len() == n && mean_b.len() == n && var_b.len() == n,
-        "pixel_z_test: images differ in size"
-    );
+    assert!(var_a.len() == n && mean_b.len() == n && var_b.len() == n, "pixel_z_test: images differ in size");
     let alpha_per_pixel = sidak_alpha(alpha, n);
     let (mut min_p_value, mut worst_pixel, mut failing_pixels) = (1.0, None, 0);
     for i in 0..n {
@@ -997,13 +802,7 @@ pub fn pixel_z_test(
             (min_p_value, worst_pixel) = (p, Some(i));
         }
     }
-    PixelZTest {
-        min_p_value,
-        worst_pixel,
-        failing_pixels,
-        alpha_per_pixel,
-        passed: failing_pixels == 0,
-    }
+    PixelZTest { min_p_value, worst_pixel, failing_pixels, alpha_per_pixel, passed: failing_pixels == 0 }
 }
 
 #[cfg(test)]
@@ -1013,10 +812,7 @@ mod tests {
 
     fn assert_rel(actual: f64, expected: f64, tol: f64) {
         let rel = ((actual - expected) / expected).abs();
-        assert!(
-            rel <= tol,
-            "{actual:e} vs {expected:e}: relative error {rel:e} > {tol:e}"
-        );
+        assert!(rel <= tol, "{actual:e} vs {expected:e}: relative error {rel:e} > {tol:e}");
     }
 
     #[test]
@@ -1070,19 +866,12 @@ mod tests {
         for (z, p) in table {
             assert_rel(normal_cdf(z), p, 1e-12);
         }
-        for (x, e) in [
-            (0.1, 0.887_537_083_981_715),
-            (1.0, 0.157_299_207_050_285_13),
-            (2.0, 0.004_677_734_981_047_266),
-            (26.0, 5.663_192_408_856_143e-296),
-        ] {
+        for (x, e) in
+            [(0.1, 0.887_537_083_981_715), (1.0, 0.157_299_207_050_285_13), (2.0, 0.004_677_734_981_047_266), (26.0, 5.663_192_408_856_143e-296)]
+        {
             assert_rel(erfc(x), e, 1e-12);
         }
-        assert_rel(
-            two_sided_p_value(-1.96),
-            2.0 * 0.024_997_895_148_220_436,
-            1e-12,
-        );
+        assert_rel(two_sided_p_value(-1.96), 2.0 * 0.024_997_895_148_220_436, 1e-12);
     }
 
     #[test]
@@ -1096,18 +885,11 @@ mod tests {
     #[test]
     fn chi2_test_statistic_and_pooling() {
         let outcome = chi2_test(&[10.0, 20.0, 30.0], &[20.0, 20.0, 20.0], 5.0);
-        assert_eq!(
-            (outcome.statistic, outcome.dof, outcome.pooled_cells),
-            (10.0, 2, 0)
-        );
+        assert_eq!((outcome.statistic, outcome.dof, outcome.pooled_cells), (10.0, 2, 0));
         assert_rel(outcome.p_value, (-5.0f64).exp(), 1e-13);
 
         // Five cells of expectation 1 pool into one; zero/zero cells are ignored.
-        let outcome = chi2_test(
-            &[0.0, 2.0, 1.0, 1.0, 0.0, 0.0, 12.0, 8.0],
-            &[1.0, 1.0, 1.0, 1.0, 1.0, 0.0, 10.0, 10.0],
-            5.0,
-        );
+        let outcome = chi2_test(&[0.0, 2.0, 1.0, 1.0, 0.0, 0.0, 12.0, 8.0], &[1.0, 1.0, 1.0, 1.0, 1.0, 0.0, 10.0, 10.0], 5.0);
         assert_eq!((outcome.dof, outcome.pooled_cells), (2, 5));
         assert_rel(outcome.statistic, 1.0 / 5.0 + 0.4 + 0.4, 1e-14);
 
@@ -1160,10 +942,7 @@ mod tests {
 
     #[test]
     fn spherical_accepts_correct_samplers() {
-        let test = SphericalChi2 {
-            n_tests: 3,
-            ..Default::default()
-        };
+        let test = SphericalChi2 { n_tests: 3, ..Default::default() };
         let report = test.run(cosine_hemisphere, cosine_pdf);
         assert!(report.passed, "{report}");
         assert!((report.integral - 1.0).abs() < 1e-6, "{report}");
@@ -1175,18 +954,12 @@ mod tests {
         let upper = |u| uniform_sphere(u).filter(|d| d.z > 0.0);
         let report = test.run(upper, |d| if d.z > 0.0 { 1.0 / (4.0 * PI) } else { 0.0 });
         assert!(report.passed, "{report}");
-        assert!(
-            (report.integral - 0.5).abs() < 1e-6 && (report.accepted_fraction - 0.5).abs() < 0.01,
-            "{report}"
-        );
+        assert!((report.integral - 0.5).abs() < 1e-6 && (report.accepted_fraction - 0.5).abs() < 0.01, "{report}");
     }
 
     #[test]
     fn spherical_rejects_subtle_errors() {
-        let test = SphericalChi2 {
-            n_tests: 3,
-            ..Default::default()
-        };
+        let test = SphericalChi2 { n_tests: 3, ..Default::default() };
         let tilted = |d: Vec3A| cosine_pdf(d) * (1.0 + 0.1 * d.z as f64) / (1.0 + 0.1 * 2.0 / 3.0);
         let report = test.run(cosine_hemisphere, tilted);
         assert!(!report.passed && report.problems.is_empty(), "{report}");
@@ -1206,10 +979,7 @@ mod tests {
 
     #[test]
     fn spherical_flags_invalid_pdfs() {
-        let test = SphericalChi2 {
-            samples: 100_000,
-            ..Default::default()
-        };
+        let test = SphericalChi2 { samples: 100_000, ..Default::default() };
         let nan_near_pole = |d: Vec3A| if d.z > 0.99 { f64::NAN } else { cosine_pdf(d) };
         let report = test.run(cosine_hemisphere, nan_near_pole);
         assert!(!report.passed && report.problems.len() == 2, "{report}");
@@ -1220,16 +990,10 @@ mod tests {
         // Samples below the horizon where the pdf says none can go.
         let hemisphere = |d: Vec3A| if d.z > 0.0 { 1.0 / (2.0 * PI) } else { 0.0 };
         let report = test.run(uniform_sphere, hemisphere);
-        assert!(
-            !report.passed && report.outcome.statistic == f64::INFINITY,
-            "{report}"
-        );
+        assert!(!report.passed && report.outcome.statistic == f64::INFINITY, "{report}");
 
         let report = test.run(|u| cosine_hemisphere(u).map(|d| d * 1.1), cosine_pdf);
-        assert!(
-            !report.passed && report.problems.iter().any(|p| p.contains("not unit")),
-            "{report}"
-        );
+        assert!(!report.passed && report.problems.iter().any(|p| p.contains("not unit")), "{report}");
     }
 
     #[test]
@@ -1237,16 +1001,8 @@ mod tests {
         // Under the null hypothesis p-values are uniform: mean 1/2, sd 0.065 over 20 runs.
         let p_values: Vec<f64> = (0..20)
             .map(|seed| {
-                let test = SphericalChi2 {
-                    theta_bins: 16,
-                    phi_bins: 32,
-                    samples: 50_000,
-                    seed,
-                    ..Default::default()
-                };
-                test.run(uniform_sphere, |_| 1.0 / (4.0 * PI))
-                    .outcome
-                    .p_value
+                let test = SphericalChi2 { theta_bins: 16, phi_bins: 32, samples: 50_000, seed, ..Default::default() };
+                test.run(uniform_sphere, |_| 1.0 / (4.0 * PI)).outcome.p_value
             })
             .collect();
         let mean = p_values.iter().sum::<f64>() / p_values.len() as f64;
@@ -1263,19 +1019,10 @@ mod tests {
 
     #[test]
     fn planar_checks_triangle_sampling() {
-        let test = PlanarChi2 {
-            n_tests: 2,
-            ..Default::default()
-        };
+        let test = PlanarChi2 { n_tests: 2, ..Default::default() };
         // Folding the square onto the triangle is uniform; the pdf's diagonal
         // edge needs the adaptive integration to be resolved.
-        let folded = |[u, v]: [f32; 2]| {
-            Some(if u + v > 1.0 {
-                Vec2::new(1.0 - u, 1.0 - v)
-            } else {
-                Vec2::new(u, v)
-            })
-        };
+        let folded = |[u, v]: [f32; 2]| Some(if u + v > 1.0 { Vec2::new(1.0 - u, 1.0 - v) } else { Vec2::new(u, v) });
         let report = test.run(folded, triangle_pdf);
         assert!(report.passed, "{report}");
         assert!((report.integral - 1.0).abs() < 1e-4, "{report}");
@@ -1286,10 +1033,7 @@ mod tests {
         assert!(!report.passed && report.problems.is_empty(), "{report}");
 
         let report = test.run(|u| Some(Vec2::new(u[0] * 2.0, u[1])), |_| 1.0);
-        assert!(
-            report.problems.iter().any(|p| p.contains("outside")),
-            "{report}"
-        );
+        assert!(report.problems.iter().any(|p| p.contains("outside")), "{report}");
     }
 
     #[test]
@@ -1298,19 +1042,9 @@ mod tests {
         assert_rel(estimate.mean, 2.5, 1e-15);
         assert_rel(estimate.std_err, (5.0f64 / 3.0 / 4.0).sqrt(), 1e-14);
         assert_rel(z_score(&estimate, 2.0), 0.5 / estimate.std_err, 1e-14);
-        let other = MeanEstimate {
-            mean: 1.5,
-            std_err: estimate.std_err,
-        };
-        assert_rel(
-            z_two(&estimate, &other),
-            1.0 / (estimate.std_err * SQRT_2),
-            1e-14,
-        );
-        let exact = MeanEstimate {
-            mean: 1.0,
-            std_err: 0.0,
-        };
+        let other = MeanEstimate { mean: 1.5, std_err: estimate.std_err };
+        assert_rel(z_two(&estimate, &other), 1.0 / (estimate.std_err * SQRT_2), 1e-14);
+        let exact = MeanEstimate { mean: 1.0, std_err: 0.0 };
         assert_eq!(z_score(&exact, 1.0), 0.0);
         assert_eq!(z_score(&exact, 0.0), f64::INFINITY);
         assert!(MeanEstimate::from_samples([1.0]).std_err.is_nan());
@@ -1323,13 +1057,7 @@ mod tests {
         let truth: Vec<f64> = (0..n).map(|_| rng.next_f64() * 10.0).collect();
         let sigma: Vec<f64> = (0..n).map(|_| 0.01 + rng.next_f64() * 0.1).collect();
         let variance: Vec<f64> = sigma.iter().map(|s| s * s).collect();
-        let mut noisy = || -> Vec<f64> {
-            truth
-                .iter()
-                .zip(&sigma)
-                .map(|(t, s)| t + s * rng.next_normal())
-                .collect()
-        };
+        let mut noisy = || -> Vec<f64> { truth.iter().zip(&sigma).map(|(t, s)| t + s * rng.next_normal()).collect() };
         let (a, mut b) = (noisy(), noisy());
 
         let result = pixel_z_test(&a, &variance, &b, &variance, DEFAULT_ALPHA);
@@ -1338,10 +1066,7 @@ mod tests {
         let biased = 4321;
         b[biased] += 8.0 * (2.0 * variance[biased]).sqrt();
         let result = pixel_z_test(&a, &variance, &b, &variance, DEFAULT_ALPHA);
-        assert!(
-            !result.passed && result.failing_pixels == 1 && result.worst_pixel == Some(biased),
-            "{result}"
-        );
+        assert!(!result.passed && result.failing_pixels == 1 && result.worst_pixel == Some(biased), "{result}");
     }
 
     #[test]
@@ -1349,10 +1074,7 @@ mod tests {
         let zero = [0.0; 3];
         assert!(pixel_z_test(&[1.0, 2.0, 3.0], &zero, &[1.0, 2.0, 3.0], &zero, 0.01).passed);
         let result = pixel_z_test(&[1.0, 2.0, 3.0], &zero, &[1.0, 2.5, 3.0], &zero, 0.01);
-        assert_eq!(
-            (result.failing_pixels, result.worst_pixel, result.passed),
-            (1, Some(1), false)
-        );
+        assert_eq!((result.failing_pixels, result.worst_pixel, result.passed), (1, Some(1), false));
         assert!(!pixel_z_test(&[f64::NAN], &[1.0], &[0.0], &[1.0], 0.01).passed);
     }
 }

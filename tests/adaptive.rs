@@ -69,7 +69,11 @@ fn check(film: &Film, r: &Reference, calibration: bool) -> Result<String, String
     if two_sided_p_value(worst) < sidak_alpha(0.01, tests) {
         failures.push(format!("a 32×32 block mean is off by {worst:.2} standard errors"));
     }
-    if failures.is_empty() { Ok(report) } else { Err(format!("{}: {report}", failures.join("; "))) }
+    if failures.is_empty() {
+        Ok(report)
+    } else {
+        Err(format!("{}: {report}", failures.join("; ")))
+    }
 }
 
 fn adaptive(scene: &str, size: u32, target: &str, args: &[&str]) -> Film {
@@ -103,9 +107,8 @@ fn stopping_early_does_not_bias_the_image() {
     // Four seeds averaged double the test's power: a render that decided from the samples it
     // averaged measured red, green and blue means 5.5, 3.4 and 3.4 standard errors high.
     // Calibration is not asked of so few samples.
-    let seeds: Vec<Film> = (0..4)
-        .map(|seed| adaptive("cornell-box/cornell-box.obj", 128, "0.3", &["--min-spp", "8", "--seed", &seed.to_string()]))
-        .collect();
+    let seeds: Vec<Film> =
+        (0..4).map(|seed| adaptive("cornell-box/cornell-box.obj", 128, "0.3", &["--min-spp", "8", "--seed", &seed.to_string()])).collect();
     let mut film = seeds[0].clone();
     for i in 0..film.mean.len() {
         film.mean[i] = seeds.iter().map(|f| f.mean[i]).sum::<Vec3A>() / 4.0;

@@ -5,8 +5,8 @@
 mod common;
 
 use common::{image_mean, render_with, scene_path};
-use fastpt::accel::{self, BackendKind, BuildOptions, Coherence, Hit, Mesh, Ray};
 use fastpt::accel::Backend;
+use fastpt::accel::{self, BackendKind, BuildOptions, Coherence, Hit, Mesh, Ray};
 use fastpt::bench::{incoherent_rays, intersect_all, occluded_all};
 use fastpt::sampling::{square_to_uniform_sphere, Rng};
 use fastpt::scene::{ExtraLights, Scene};
@@ -127,7 +127,17 @@ fn compare(positions: &[Vec3A], indices: &[[u32; 3]], rays: &[Ray], coherence: C
     let a = intersect_all(bvh.as_ref(), rays, coherence);
     let b = intersect_all(embree.as_ref(), rays, coherence);
     let tri = |h: &Hit| indices[h.prim as usize].map(|i| positions[i as usize]);
-    let mut out = Agreement { rays: rays.len(), hit_disagree: 0, worst_edge: 0.0, prim_disagree: 0, worst_t: 0.0, worst_uv: 0.0, worst_t_ratio: 0.0, worst_uv_ratio: 0.0, occlusion: Occlusion::default() };
+    let mut out = Agreement {
+        rays: rays.len(),
+        hit_disagree: 0,
+        worst_edge: 0.0,
+        prim_disagree: 0,
+        worst_t: 0.0,
+        worst_uv: 0.0,
+        worst_t_ratio: 0.0,
+        worst_uv_ratio: 0.0,
+        occlusion: Occlusion::default(),
+    };
     for ((ray, ha), hb) in rays.iter().zip(&a).zip(&b) {
         match (ha.is_hit(), hb.is_hit()) {
             (true, true) => {
@@ -230,7 +240,11 @@ fn occlusion(bvh: &dyn Backend, embree: &dyn Backend, positions: &[Vec3A], indic
             } else {
                 square_to_uniform_sphere(rng.get2(2))
             };
-            let tmax = match i % 4 { 0 => 0.999, 3 => 2.0, _ => 1.001 };
+            let tmax = match i % 4 {
+                0 => 0.999,
+                3 => 2.0,
+                _ => 1.001,
+            };
             Ray { org: on_edge - reach * w, tmin: 0.0, dir: reach * w, tmax }
         })
         .filter(|r| r.dir != Vec3A::ZERO)
@@ -333,7 +347,11 @@ fn backends_render_the_same_image() {
         }
         let z = if sum_sq > 0.0 { sum / sum_sq.sqrt() } else { 0.0 };
         let scale = image_mean(&a)[c].0;
-        assert!(z.abs() <= limit || (sum / n).abs() <= 1e-4 * scale, "channel {c}, {what}: mean difference {:.3e} of {scale:.4}, z = {z:.2}", sum / n);
+        assert!(
+            z.abs() <= limit || (sum / n).abs() <= 1e-4 * scale,
+            "channel {c}, {what}: mean difference {:.3e} of {scale:.4}, z = {z:.2}",
+            sum / n
+        );
         (sum / n / scale, z)
     };
     for c in 0..3 {

@@ -112,9 +112,7 @@ fn bad_textures_are_refused_without_allocating() {
     let scene = write_scene(&dir, &obj, Some("newmtl a\nmap_Kd tex.png\n"));
     let texture = dir.join("tex.png");
     let mut good = Vec::new();
-    image::RgbImage::from_pixel(4, 4, image::Rgb([200, 100, 50]))
-        .write_to(&mut std::io::Cursor::new(&mut good), image::ImageFormat::Png)
-        .unwrap();
+    image::RgbImage::from_pixel(4, 4, image::Rgb([200, 100, 50])).write_to(&mut std::io::Cursor::new(&mut good), image::ImageFormat::Png).unwrap();
     let cases: Vec<(Vec<u8>, &[&str])> = vec![
         ((0..=255u8).rev().cycle().take(1000).collect(), &["tex.png", "cannot read texture"]),
         (Vec::new(), &["tex.png", "cannot read texture"]),
@@ -224,7 +222,22 @@ fn a_repeated_flag_takes_its_last_value_and_repeatable_ones_add_up() {
     let dir = temp_dir("repeated-flags");
     let scene = write_scene(&dir, TRIANGLE, None);
     let out = dir.join("out.png");
-    let args = [scene.to_str().unwrap(), "-o", out.to_str().unwrap(), "-q", "--width", "65536", "--height", "65536", "--width", "4", "--height", "2", "--spp", "1"];
+    let args = [
+        scene.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "-q",
+        "--width",
+        "65536",
+        "--height",
+        "65536",
+        "--width",
+        "4",
+        "--height",
+        "2",
+        "--spp",
+        "1",
+    ];
     let run = fastpt(&args);
     assert_eq!(run.status.code(), Some(0), "{}", stderr(&run));
     assert_eq!(image::image_dimensions(&out).unwrap(), (4, 2));
@@ -241,7 +254,11 @@ fn unwritable_outputs_are_refused_and_a_good_old_image_survives() {
     let scene = write_scene(&dir, TRIANGLE, None);
     // A path through a regular file.
     let through_file = scene.join("out.png");
-    assert_rejected(&[&[scene.to_str().unwrap(), "-o", through_file.to_str().unwrap()], &SMALL[..]].concat(), &dir.join("out.png"), &["s.obj/out.png", "cannot write output"]);
+    assert_rejected(
+        &[&[scene.to_str().unwrap(), "-o", through_file.to_str().unwrap()], &SMALL[..]].concat(),
+        &dir.join("out.png"),
+        &["s.obj/out.png", "cannot write output"],
+    );
 
     let read_only = dir.join("read-only");
     std::fs::create_dir(&read_only).unwrap();

@@ -116,7 +116,11 @@ fn a_quality_preset_fills_in_only_what_flags_and_the_scene_file_leave_open() {
         let p = quality.preset();
         assert_eq!(settings("", &["--quality", &name]), (p.spp, p.sampler, 3), "{name}");
         assert_eq!(settings(&format!("[render]\nquality = \"{name}\"\n"), &[]), (p.spp, p.sampler, 3), "{name} in the scene file");
-        assert_eq!(settings("[render]\nspp = 3\n", &["--quality", &name, "--sampler", "independent"]), (3, fastpt::sampler::Sampler::Independent, 3), "{name} under explicit settings");
+        assert_eq!(
+            settings("[render]\nspp = 3\n", &["--quality", &name, "--sampler", "independent"]),
+            (3, fastpt::sampler::Sampler::Independent, 3),
+            "{name} under explicit settings"
+        );
     }
     assert_ne!(Quality::Preview.preset().spp, Quality::Final.preset().spp);
     let out = dir.join("out.exr");

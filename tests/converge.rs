@@ -33,13 +33,20 @@ fn unbiased_relmse_falls_as_one_over_spp_and_truncated_levels_off() {
     let out = fastpt(&[
         "converge",
         scene.to_str().unwrap(),
-        "--width", "32",
-        "--height", "32",
-        "--reference-spp", "1024",
-        "--spp", "4,8,16,32,64,128",
-        "--variant", "mis=--strategy mis",
-        "--variant", "depth1=--max-depth 1",
-        "-o", csv.to_str().unwrap(),
+        "--width",
+        "32",
+        "--height",
+        "32",
+        "--reference-spp",
+        "1024",
+        "--spp",
+        "4,8,16,32,64,128",
+        "--variant",
+        "mis=--strategy mis",
+        "--variant",
+        "depth1=--max-depth 1",
+        "-o",
+        csv.to_str().unwrap(),
         "-q",
     ]);
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -68,7 +75,20 @@ fn a_reference_of_the_wrong_size_is_an_error() {
     let render = fastpt(&[scene.to_str().unwrap(), "--width", "8", "--height", "6", "--spp", "1", "-q", "-o", r]);
     assert_eq!(render.status.code(), Some(0), "{}", String::from_utf8_lossy(&render.stderr));
     let csv = dir.join("c.csv");
-    let out = fastpt(&["converge", scene.to_str().unwrap(), "--width", "8", "--height", "8", "--reference", r, "--spp", "1,2", "-o", csv.to_str().unwrap()]);
+    let out = fastpt(&[
+        "converge",
+        scene.to_str().unwrap(),
+        "--width",
+        "8",
+        "--height",
+        "8",
+        "--reference",
+        r,
+        "--spp",
+        "1,2",
+        "-o",
+        csv.to_str().unwrap(),
+    ]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert_eq!(err.lines().count(), 1, "{err}");

@@ -22,7 +22,8 @@ fn denoising_lowers_the_error_and_keeps_the_render_as_the_noisy_layer() {
     let scene = scene_path("cornell-box/cornell-box.obj");
     let run = |out: &str, extra: &[&str]| {
         let path = dir.join(out);
-        let args = [&[scene.to_str().unwrap(), "-o", path.to_str().unwrap(), "--width", "128", "--height", "128", "--spp", "4", "-q"][..], extra].concat();
+        let args =
+            [&[scene.to_str().unwrap(), "-o", path.to_str().unwrap(), "--width", "128", "--height", "128", "--spp", "4", "-q"][..], extra].concat();
         let status = Command::new(env!("CARGO_BIN_EXE_fastpt")).args(&args).status().unwrap();
         assert!(status.success(), "fastpt {args:?}");
         path
@@ -39,7 +40,9 @@ fn denoising_lowers_the_error_and_keeps_the_render_as_the_noisy_layer() {
     // The light (radiance 39 against 0.3 beside it): OIDN blurred its edges, 6.1× the
     // render's squared error there, until what the camera rays see of it was left out of
     // denoising (`PathFeatures::emitted`). Measured 1.006× with it left out.
-    let light_error = |image: &[glam::Vec3A]| image.iter().zip(&r).filter(|(_, b)| b.min_element() > 3.0).map(|(a, b)| (*a - *b).length_squared() as f64).sum::<f64>();
+    let light_error = |image: &[glam::Vec3A]| {
+        image.iter().zip(&r).filter(|(_, b)| b.min_element() > 3.0).map(|(a, b)| (*a - *b).length_squared() as f64).sum::<f64>()
+    };
     let (rough, smooth) = (light_error(&noisy), light_error(&clean));
     assert!(smooth < 1.5 * rough, "squared error on the light: {rough:.3e} rendered, {smooth:.3e} denoised");
     // Measured at 4 spp: 14× (8.67e-2 to 6.22e-3); the 5× leaves room for OIDN
@@ -62,7 +65,27 @@ fn an_image_without_features_denoises_to_a_finite_one() {
     let dir = temp_dir("denoise-featureless");
     let scene = common::write_scene(&dir, common::TRIANGLE, None);
     let out = dir.join("env.exr");
-    let args = [scene.to_str().unwrap(), "--eye", "0,0,1", "--look-at", "0,0,5", "--environment", "0.5,0.25,1", "--width", "32", "--height", "32", "--spp", "4", "--denoise", "--aov", "albedo", "-o", out.to_str().unwrap(), "-q"];
+    let args = [
+        scene.to_str().unwrap(),
+        "--eye",
+        "0,0,1",
+        "--look-at",
+        "0,0,5",
+        "--environment",
+        "0.5,0.25,1",
+        "--width",
+        "32",
+        "--height",
+        "32",
+        "--spp",
+        "4",
+        "--denoise",
+        "--aov",
+        "albedo",
+        "-o",
+        out.to_str().unwrap(),
+        "-q",
+    ];
     let status = Command::new(env!("CARGO_BIN_EXE_fastpt")).args(args).status().unwrap();
     assert!(status.success(), "fastpt {args:?}");
     let (_, _, image) = read_exr_rgb(&out, "").unwrap();

@@ -5,9 +5,7 @@
 //! and hit fields must hold the values Embree computes, so that every offset we read is right.
 #![cfg(feature = "embree")]
 
-use fastpt::accel::embree::{
-    self, EmbreeBackend, QueryContext, RayHitPacket, RayLanes, RayPacket, ValidMask, INVALID_ID,
-};
+use fastpt::accel::embree::{self, EmbreeBackend, QueryContext, RayHitPacket, RayLanes, RayPacket, ValidMask, INVALID_ID};
 use fastpt::accel::{Backend, BuildOptions, Coherence, Hit, Mesh, Quality, Ray};
 use glam::Vec3A;
 
@@ -25,12 +23,7 @@ struct GuardedContext {
     guard: [u32; 14],
 }
 
-const POSITIONS: [Vec3A; 4] = [
-    Vec3A::new(-1.0, -1.0, 0.0),
-    Vec3A::new(1.0, -1.0, 0.0),
-    Vec3A::new(1.0, 1.0, 0.0),
-    Vec3A::new(-1.0, 1.0, 0.0),
-];
+const POSITIONS: [Vec3A; 4] = [Vec3A::new(-1.0, -1.0, 0.0), Vec3A::new(1.0, -1.0, 0.0), Vec3A::new(1.0, 1.0, 0.0), Vec3A::new(-1.0, 1.0, 0.0)];
 /// Triangle 0 is the half of the square where x + y < 0.
 const INDICES: [[u32; 3]; 2] = [[0, 1, 3], [1, 2, 3]];
 

@@ -58,7 +58,22 @@ fn light_bsdf_and_mis_agree_on_phong_under_the_environment() {
     }
     let mtl = "newmtl floor\nKd 0.3 0.3 0.3\nKs 0.4 0.4 0.4\nNs 30\nnewmtl ball\nKd 0.2 0.1 0.05\nKs 0.6 0.6 0.6\nNs 200\nnewmtl light\nKd 0 0 0\nKe 8 8 8\n";
     let scene = write_scene(&dir, &obj, Some(mtl));
-    let base = ["--width", "32", "--height", "32", "--spp", "128", "--max-depth", "4", "--environment", "0.3,0.4,0.5", "--eye", "0,1.5,-4", "--look-at", "0,0.5,0"];
+    let base = [
+        "--width",
+        "32",
+        "--height",
+        "32",
+        "--spp",
+        "128",
+        "--max-depth",
+        "4",
+        "--environment",
+        "0.3,0.4,0.5",
+        "--eye",
+        "0,1.5,-4",
+        "--look-at",
+        "0,0.5,0",
+    ];
     strategies_agree(&scene, &base);
 }
 

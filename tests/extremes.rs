@@ -12,7 +12,11 @@ use fastpt::testing::Pcg32;
 use glam::Vec3A;
 
 fn backends() -> Vec<BackendKind> {
-    if cfg!(feature = "embree") { vec![BackendKind::Bvh, BackendKind::Embree] } else { vec![BackendKind::Bvh] }
+    if cfg!(feature = "embree") {
+        vec![BackendKind::Bvh, BackendKind::Embree]
+    } else {
+        vec![BackendKind::Bvh]
+    }
 }
 
 /// Rays spawned from hit points on 200 triangles, 5000 from each: half in random directions,
@@ -25,7 +29,11 @@ fn backends() -> Vec<BackendKind> {
 fn reintersections(kind: BackendKind, spread: bool) -> (u64, u64) {
     let p_exp = |rng: &mut Pcg32| {
         let v = 10f64.powf(-8.0 + 16.0 * rng.next_f64()) as f32;
-        if rng.next_u32() & 1 == 0 { v } else { -v }
+        if rng.next_u32() & 1 == 0 {
+            v
+        } else {
+            -v
+        }
     };
     let point = |rng: &mut Pcg32| Vec3A::new(p_exp(rng), p_exp(rng), p_exp(rng));
     let unit = |rng: &mut Pcg32| Vec3A::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
@@ -309,10 +317,7 @@ fn grazing_rays_stay_finite_and_gain_nothing() {
     let cam = camera([0.0, 1e-2, 0.0], [0.0, 1e-2, 1.0], 10.0, 32);
     let cos = 1e-4f64 / (1.0f64 + 1e-8).sqrt();
     for kind in backends() {
-        for (light, lo, hi) in [
-            (["--environment", "1,1,1"], 0.5, 1.0),
-            (["--dir-light", "1,-1e-4,0:1,1,1"], 0.0, 0.5 / std::f64::consts::PI * cos),
-        ] {
+        for (light, lo, hi) in [(["--environment", "1,1,1"], 0.5, 1.0), (["--dir-light", "1,-1e-4,0:1,1,1"], 0.0, 0.5 / std::f64::consts::PI * cos)] {
             let (film, stats) = render(kind, &scene, &with(cam.clone(), &[&light[..], &["--spp", "32"]].concat()));
             assert_sane("grazing plane", kind, &film, &stats);
             let bound = z_bound(ALPHA, film.mean.len() * 3);
@@ -524,7 +529,11 @@ fn non_finite_samples_are_counted_and_zeroed() {
         let (scene, cam) = furnace(&format!("overflow-{kind:?}"), &walls(0.9, 5e37), "", 1.0, 0.0, 0);
         let (film, stats) = render(kind, &scene, &with(cam, &["--spp", "8", "--max-depth", "100000", "--light-select", "uniform"]));
         let finite = film.mean.iter().all(|m| m.is_finite());
-        row("non-finite samples (walls emit 5e37)", kind, &format!("{} of {} samples non-finite, every pixel finite: {finite}", stats.non_finite, stats.samples));
+        row(
+            "non-finite samples (walls emit 5e37)",
+            kind,
+            &format!("{} of {} samples non-finite, every pixel finite: {finite}", stats.non_finite, stats.samples),
+        );
         assert!(stats.non_finite > 0, "{kind:?}: the overflow produced no non-finite sample");
         assert!(stats.non_finite < stats.samples, "{kind:?}: every sample non-finite");
         assert!(finite, "{kind:?}: a non-finite pixel");

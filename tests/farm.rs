@@ -47,8 +47,14 @@ fn shards_merge_into_one_render(backend: &str) {
         let (merged, merged_state) = (dir.join("merged.exr"), dir.join("merged.fpst"));
         let out = merge(&parts, &["-o", path(&merged), "--state", path(&merged_state)]);
         assert!(out.status.success(), "{}", stderr(&out));
-        assert!(std::fs::read(&merged).unwrap() == std::fs::read(&single).unwrap(), "{backend}: split {bounds:?} merged into other EXR bytes than one render");
-        assert!(std::fs::read(&merged_state).unwrap() == std::fs::read(&single_state).unwrap(), "{backend}: split {bounds:?} merged into another state");
+        assert!(
+            std::fs::read(&merged).unwrap() == std::fs::read(&single).unwrap(),
+            "{backend}: split {bounds:?} merged into other EXR bytes than one render"
+        );
+        assert!(
+            std::fs::read(&merged_state).unwrap() == std::fs::read(&single_state).unwrap(),
+            "{backend}: split {bounds:?} merged into another state"
+        );
         eprintln!("{backend}: split {bounds:?}: EXR and state byte-identical to one render of {SPP} spp");
     }
 }
@@ -94,7 +100,21 @@ fn a_killed_render_resumes_from_its_last_checkpoint() {
     let mut child = Killed(
         std::process::Command::new(env!("CARGO_BIN_EXE_fastpt"))
             .arg(&scene)
-            .args(["--width", "16", "--height", "16", "-q", "--spp", "1000000", "--checkpoint", "0.05", "--state", path(&state), "-o", path(&dir.join("never.exr"))])
+            .args([
+                "--width",
+                "16",
+                "--height",
+                "16",
+                "-q",
+                "--spp",
+                "1000000",
+                "--checkpoint",
+                "0.05",
+                "--state",
+                path(&state),
+                "-o",
+                path(&dir.join("never.exr")),
+            ])
             .spawn()
             .unwrap(),
     );
@@ -165,7 +185,11 @@ fn merge_refuses_parts_of_other_renders_overlaps_gaps_and_damaged_states() {
     // A part alone that does not start at 0 leaves a gap too.
     assert_rejected(&["merge", path(&b), "-o", o], &out, &["b.fpst", "samples 0..4", "are in no part"]);
     // With --allow-gaps the gap is reported and the merge goes ahead, but not into a state.
-    assert_rejected(&["merge", path(&a), path(&late), "-o", o, "--allow-gaps", "--state", path(&dir.join("s.fpst"))], &out, &["could not be resumed"]);
+    assert_rejected(
+        &["merge", path(&a), path(&late), "-o", o, "--allow-gaps", "--state", path(&dir.join("s.fpst"))],
+        &out,
+        &["could not be resumed"],
+    );
     let merged = merge(&[a.clone(), late.clone()], &["-o", o, "--allow-gaps"]);
     assert!(merged.status.success(), "{}", stderr(&merged));
     assert!(stderr(&merged).contains("warning: ") && stderr(&merged).contains("samples 4..12"), "{}", stderr(&merged));
@@ -197,7 +221,19 @@ fn renders_in_parts_refuse_what_they_cannot_keep() {
     }
     // Resuming a state of another render names the state and the mismatch.
     render(&scene, &["--spp", "4", "--state", st, "-o", path(&dir.join("first.exr"))]);
-    assert_rejected(&[s, "-o", o, "-q", "--width", "32", "--height", "24", "--resume", st, "--spp", "8", "--seed", "3"], &out, &["s.fpst", "cannot be resumed here: its seed is 0, this render's 3"]);
-    assert_rejected(&[s, "-o", o, "-q", "--width", "32", "--height", "24", "--resume", st, "--spp", "8", "--rr-depth", "1"], &out, &["s.fpst", "other scene files or settings"]);
-    assert_rejected(&[s, "-o", o, "-q", "--width", "32", "--height", "24", "--resume", st, "--spp", "2"], &out, &["s.fpst", "holds samples 0..4, past --spp 2"]);
+    assert_rejected(
+        &[s, "-o", o, "-q", "--width", "32", "--height", "24", "--resume", st, "--spp", "8", "--seed", "3"],
+        &out,
+        &["s.fpst", "cannot be resumed here: its seed is 0, this render's 3"],
+    );
+    assert_rejected(
+        &[s, "-o", o, "-q", "--width", "32", "--height", "24", "--resume", st, "--spp", "8", "--rr-depth", "1"],
+        &out,
+        &["s.fpst", "other scene files or settings"],
+    );
+    assert_rejected(
+        &[s, "-o", o, "-q", "--width", "32", "--height", "24", "--resume", st, "--spp", "2"],
+        &out,
+        &["s.fpst", "holds samples 0..4, past --spp 2"],
+    );
 }

@@ -30,7 +30,13 @@ fn agrees(scene: &str, data: &str, args: &[&str]) {
     let z: Vec<f64> = (0..n * 3)
         .map(|k| {
             let (d, s) = ((film.mean[k / 3][k % 3] - r.mean[k / 3][k % 3]) as f64, se(&film, &r, k / 3, k % 3));
-            if s > 0.0 { d / s } else if d == 0.0 { 0.0 } else { f64::INFINITY }
+            if s > 0.0 {
+                d / s
+            } else if d == 0.0 {
+                0.0
+            } else {
+                f64::INFINITY
+            }
         })
         .collect();
     let within = z.iter().filter(|z| z.abs() <= 3.0).count() as f64 / z.len() as f64;
@@ -45,9 +51,8 @@ fn agrees(scene: &str, data: &str, args: &[&str]) {
         let v = pixels.iter().map(|&i| se(&film, &r, i, c).powi(2)).sum::<f64>() / (m * m);
         d / v.sqrt()
     };
-    let blocks: Vec<Vec<usize>> = (0..(w / 16) * (w / 16))
-        .map(|b| (0..256).map(|j| (b / (w / 16) * 16 + j / 16) * w + b % (w / 16) * 16 + j % 16).collect())
-        .collect();
+    let blocks: Vec<Vec<usize>> =
+        (0..(w / 16) * (w / 16)).map(|b| (0..256).map(|j| (b / (w / 16) * 16 + j / 16) * w + b % (w / 16) * 16 + j % 16).collect()).collect();
     let bound = z_bound(1e-3, 3 * blocks.len());
     let worst = blocks.iter().flat_map(|b| (0..3).map(|c| mean_z(b, c).abs())).fold(0.0, f64::max);
     report += &format!(", worst of {} block means |z| {worst:.2} (bound {bound:.2})", 3 * blocks.len());

@@ -76,10 +76,8 @@ fn sampled_directions_follow_the_luminaire_pdf() {
             fastpt::sampling::Rng::new(11, counter, 0).get(0)
         };
         // Delta-light samples have no density; they are checked by selection frequency below.
-        let report = SphericalChi2 { n_tests: 2, ..Default::default() }.run(
-            |u| lc.sample(select_u(), u, x).filter(|s| !s.pdf.is_delta()).map(|s| s.wi),
-            |w| density(&lc, x, w),
-        );
+        let report = SphericalChi2 { n_tests: 2, ..Default::default() }
+            .run(|u| lc.sample(select_u(), u, x).filter(|s| !s.pdf.is_delta()).map(|s| s.wi), |w| density(&lc, x, w));
         assert!(report.passed, "{select:?}: {report}");
         // The densities integrate to the probability of not choosing the point light, less the
         // back-facing triangle's share: samples of it fail.

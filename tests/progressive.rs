@@ -35,7 +35,8 @@ fn the_standard_error_layer_matches_the_spread_of_means_over_seeds() {
     // 16 independent renders of the furnace: per pixel, the variance of the 16 means (15
     // degrees of freedom) against the mean of the 16 reported squared standard errors.
     let scene = scene_path("furnace/furnace.obj");
-    let films: Vec<_> = (0..16).map(|seed| render_bvh(&scene, &["--width", "32", "--height", "32", "--spp", "16", "--seed", &seed.to_string()]).0).collect();
+    let films: Vec<_> =
+        (0..16).map(|seed| render_bvh(&scene, &["--width", "32", "--height", "32", "--spp", "16", "--seed", &seed.to_string()]).0).collect();
     let pixels = films[0].mean.len();
     let (mut empirical, mut reported) = (Vec::new(), Vec::new());
     for i in 0..pixels {

@@ -11,7 +11,8 @@ fn sobol_beats_independent_at_equal_spp_without_bias() {
     let scene = scene_path("cornell-box/cornell-box.obj");
     let render = |sampler: &str| render_bvh(&scene, &["--width", "64", "--height", "64", "--spp", "64", "--seed", "1", "--sampler", sampler]).0;
     let relmse = |film: &fastpt::film::Film| {
-        film.mean.iter().zip(&r.mean).map(|(a, b)| ((*a - *b) * (*a - *b) / (*b * *b + 0.01)).element_sum() as f64 / 3.0).sum::<f64>() / r.mean.len() as f64
+        film.mean.iter().zip(&r.mean).map(|(a, b)| ((*a - *b) * (*a - *b) / (*b * *b + 0.01)).element_sum() as f64 / 3.0).sum::<f64>()
+            / r.mean.len() as f64
     };
     let (independent, sobol) = (render("independent"), render("sobol"));
     let (ri, rs) = (relmse(&independent), relmse(&sobol));

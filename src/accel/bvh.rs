@@ -28,11 +28,7 @@ impl BvhBackend {
         let tris: Vec<Triangle> = mesh
             .indices
             .iter()
-            .map(|t| Triangle {
-                v0: mesh.positions[t[0] as usize],
-                v1: mesh.positions[t[1] as usize],
-                v2: mesh.positions[t[2] as usize],
-            })
+            .map(|t| Triangle { v0: mesh.positions[t[0] as usize], v1: mesh.positions[t[1] as usize], v2: mesh.positions[t[2] as usize] })
             .collect();
         if tris.is_empty() {
             return BvhBackend { bvh: CwBvh::default(), tris: Vec::new(), prim_ids: Vec::new(), stack_capacity: 1 };
@@ -253,16 +249,8 @@ impl NodeRay {
         let (child_bits8, bit_index8) = node.get_child_and_index_bits(oct_inv4);
         let mut hit_mask = 0;
         for child in 0..8 {
-            let lo = Vec3A::new(
-                node.child_min_x[child] as f32,
-                node.child_min_y[child] as f32,
-                node.child_min_z[child] as f32,
-            );
-            let hi = Vec3A::new(
-                node.child_max_x[child] as f32,
-                node.child_max_y[child] as f32,
-                node.child_max_z[child] as f32,
-            );
+            let lo = Vec3A::new(node.child_min_x[child] as f32, node.child_min_y[child] as f32, node.child_min_z[child] as f32);
+            let hi = Vec3A::new(node.child_max_x[child] as f32, node.child_max_y[child] as f32, node.child_max_z[child] as f32);
             let t_lo = lo * scale + shift;
             let t_hi = hi * scale + shift;
             let near = t_lo.min(t_hi).max_element().max(self.tmin);

@@ -167,10 +167,7 @@ fn diffuse_glossy_mixtures_fit_their_pdf() {
 /// The plain grid resolves them.
 #[test]
 fn broad_glossy_mixtures_fit_their_pdf_on_the_plain_grid() {
-    chi2_family(
-        &[Bsdf::phong(Vec3A::ZERO, Vec3A::splat(0.8), 1.0), Bsdf::phong(Vec3A::splat(0.5), Vec3A::splat(0.3), 10.0)],
-        false,
-    );
+    chi2_family(&[Bsdf::phong(Vec3A::ZERO, Vec3A::splat(0.8), 1.0), Bsdf::phong(Vec3A::splat(0.5), Vec3A::splat(0.3), 10.0)], false);
 }
 
 /// Every configuration of the reflecting BSDFs that the deterministic tests cover.
@@ -236,10 +233,7 @@ fn samples_agree_with_eval_and_pdf() {
             let n = if let Bsdf::Phong { exponent, .. } = bsdf { exponent as f64 } else { 0.0 };
             let tolerance = 1e-5 + n * 1e-6;
             let close = |a: f64, b: f64| (a - b).abs() <= tolerance * b.abs() + 1e-9;
-            assert!(
-                (0..3).all(|c| close(s.value[c] as f64, textbook_value[c])),
-                "{bsdf:?} at {wo}: {s:?} vs the textbook's {textbook_value}"
-            );
+            assert!((0..3).all(|c| close(s.value[c] as f64, textbook_value[c])), "{bsdf:?} at {wo}: {s:?} vs the textbook's {textbook_value}");
             assert!(close(s.pdf.value() as f64, textbook_pdf), "{bsdf:?} at {wo}: {s:?} vs the textbook's pdf {textbook_pdf}");
             checked += 1;
         }
@@ -352,17 +346,13 @@ fn albedo_never_exceeds_one() {
 
 #[test]
 fn constructors_conserve_energy() {
-    let Bsdf::Phong { kd, ks, p_glossy, .. } = Bsdf::phong(Vec3A::new(0.9, 0.1, 0.1), Vec3A::new(0.3, 0.2, 0.2), 10.0) else {
-        panic!("not Phong")
-    };
+    let Bsdf::Phong { kd, ks, p_glossy, .. } = Bsdf::phong(Vec3A::new(0.9, 0.1, 0.1), Vec3A::new(0.3, 0.2, 0.2), 10.0) else { panic!("not Phong") };
     assert!(((kd + ks).max_element() - 1.0).abs() < 1e-6, "{kd} + {ks}");
     assert!((kd - Vec3A::new(0.75, 1.0 / 12.0, 1.0 / 12.0)).abs().max_element() < 1e-6, "ratio kept: {kd}");
     assert!((p_glossy - 0.7 / 1.8).abs() < 1e-6, "{p_glossy}");
     assert_eq!(Bsdf::mirror(Vec3A::new(1.25, 0.5, -1.0)), Bsdf::Mirror { reflectance: Vec3A::new(1.0, 0.4, 0.0) });
     assert_eq!(Bsdf::lambertian(Vec3A::splat(2.0)), Bsdf::Lambertian { albedo: Vec3A::ONE });
-    let Bsdf::DiffuseMirror { kd, ks, p_specular } = Bsdf::diffuse_mirror(Vec3A::splat(0.6), Vec3A::splat(0.2)) else {
-        panic!("not DiffuseMirror")
-    };
+    let Bsdf::DiffuseMirror { kd, ks, p_specular } = Bsdf::diffuse_mirror(Vec3A::splat(0.6), Vec3A::splat(0.2)) else { panic!("not DiffuseMirror") };
     assert_eq!((kd, ks), (Vec3A::splat(0.6), Vec3A::splat(0.2)), "within budget: unchanged");
     assert!((p_specular - 0.25).abs() < 1e-6);
     // The simplest variant is chosen, so the flags (and the integrator's light sampling) match.
@@ -535,9 +525,7 @@ fn glass_chooses_reflection_with_probability_fresnel() {
         let bsdf = Bsdf::dielectric(eta);
         let wo = wo_at(theta, back);
         let f = fresnel_dielectric(wo.z, eta).0;
-        let reflected = (0..n)
-            .filter(|&k| bsdf.sample(wo, (k as f32 + 0.5) / n as f32, [0.5; 2]).unwrap().lobes == SPECULAR_REFLECTION)
-            .count();
+        let reflected = (0..n).filter(|&k| bsdf.sample(wo, (k as f32 + 0.5) / n as f32, [0.5; 2]).unwrap().lobes == SPECULAR_REFLECTION).count();
         assert!((reflected as f32 / n as f32 - f).abs() <= 1.0 / n as f32, "η={eta} θ={theta}: {reflected} of {n}, F = {f}");
     }
 }
@@ -609,7 +597,6 @@ fn grazing_directions_are_finite() {
     }
 }
 
-
 #[test]
 fn bsdfs_that_skip_the_lobe_sample_ignore_it() {
     let mut all = reflecting_bsdfs();
@@ -625,7 +612,11 @@ fn bsdfs_that_skip_the_lobe_sample_ignore_it() {
             for u in [[0.1, 0.2], [0.7, 0.9]] {
                 let reference = bsdf.sample(wo, 0.0, u);
                 for u_lobe in [0.3, 0.999] {
-                    assert_eq!(bsdf.sample(wo, u_lobe, u).map(|s| (s.wi, s.value, s.weight)), reference.map(|s| (s.wi, s.value, s.weight)), "{bsdf:?}");
+                    assert_eq!(
+                        bsdf.sample(wo, u_lobe, u).map(|s| (s.wi, s.value, s.weight)),
+                        reference.map(|s| (s.wi, s.value, s.weight)),
+                        "{bsdf:?}"
+                    );
                 }
             }
         }
@@ -666,10 +657,7 @@ fn phong_eval_matches_an_independent_formula_at_oblique_angles() {
                 let expected = (kd.as_dvec3() / std::f64::consts::PI + ks.as_dvec3() * ((n + 2.0) / (2.0 * std::f64::consts::PI) * lobe)) * wi64.z;
                 let got = bsdf.eval(wo, wi).as_dvec3();
                 let tolerance = expected * (1e-5 + n * 1e-6) + DVec3::splat(1e-7);
-                assert!(
-                    (got - expected).abs().cmple(tolerance).all(),
-                    "n {exponent}, θo {theta}°, wi {wi}: eval {got}, expected {expected}"
-                );
+                assert!((got - expected).abs().cmple(tolerance).all(), "n {exponent}, θo {theta}°, wi {wi}: eval {got}, expected {expected}");
                 checked += 1;
             }
         }

@@ -3,12 +3,10 @@
 
 pub(crate) mod wavefront;
 
-use wavefront::Wavefront;
 use crate::accel::Backend;
 use crate::adaptive::{self, Adaptive};
 use crate::camera::Camera;
 use crate::film::{Accumulator, Estimator, FeatureSums, Film, PixelSums};
-pub use wavefront::PathFeatures;
 use crate::sampler::Sampler;
 use crate::scene::Scene;
 use rayon::prelude::*;
@@ -16,6 +14,8 @@ use std::ops::ControlFlow;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 use std::time::Instant;
+pub use wavefront::PathFeatures;
+use wavefront::Wavefront;
 
 /// Which estimators contribute direct light. `Mis` is the product; the others exist to test
 /// that all three agree.
@@ -75,7 +75,11 @@ impl Default for RenderSettings {
 impl RenderSettings {
     /// Which samples the image averages: adaptive images leave out the decision buffer.
     pub fn estimator(&self) -> Estimator {
-        if self.adaptive.is_some() { Estimator::EstimateBuffer } else { Estimator::AllSamples }
+        if self.adaptive.is_some() {
+            Estimator::EstimateBuffer
+        } else {
+            Estimator::AllSamples
+        }
     }
 }
 
@@ -141,7 +145,8 @@ pub fn render(
     settings: &RenderSettings,
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<(Film, RenderStats), crate::error::Error> {
-    let film = Accumulator::with_features(camera.width, camera.height, settings.features).with_exponent(crate::film::sum_exponent(scene.lights.brightness()));
+    let film = Accumulator::with_features(camera.width, camera.height, settings.features)
+        .with_exponent(crate::film::sum_exponent(scene.lights.brightness()));
     let (film, stats) = render_observed(scene, camera, backend, settings, film, progress, &mut |_, _| ControlFlow::Continue(()))?;
     Ok((film.film(settings.estimator()), stats))
 }
@@ -188,7 +193,8 @@ pub fn render_observed(
                 .map(|pixels| {
                     let index = |&(x, y): &(u32, u32)| (y * w + x) as usize;
                     let mut sums: Vec<PixelSums> = pixels.iter().map(|p| film_ref.pixels[index(p)]).collect();
-                    let mut features: Vec<FeatureSums> = film_ref.features.as_ref().map_or_else(Vec::new, |f| pixels.iter().map(|p| f[index(p)]).collect());
+                    let mut features: Vec<FeatureSums> =
+                        film_ref.features.as_ref().map_or_else(Vec::new, |f| pixels.iter().map(|p| f[index(p)]).collect());
                     let job_counts: Vec<u32> = pixels.iter().map(|p| counts_ref[index(p)]).collect();
                     // Each worker keeps its wavefront's buffers from job to job: allocating
                     // them afresh per tile cost about 100 page faults and a regrowth of every buffer.
@@ -379,7 +385,11 @@ fn relmse_optimal(film: &Accumulator, check: &adaptive::Check, adaptive: &Adapti
             .map(|(p, (&active, &r))| {
                 let n = p.count();
                 let most = n.min(spp.saturating_sub(n)) as f64;
-                if active { (alpha * r - n as f64).clamp(0.0, most) as u32 } else { 0 }
+                if active {
+                    (alpha * r - n as f64).clamp(0.0, most) as u32
+                } else {
+                    0
+                }
             })
             .collect()
     };
@@ -391,7 +401,11 @@ fn relmse_optimal(film: &Accumulator, check: &adaptive::Check, adaptive: &Adapti
     }
     for _ in 0..64 {
         let mid = 0.5 * (lo + hi);
-        if total(&shares(mid)) <= budget { lo = mid } else { hi = mid }
+        if total(&shares(mid)) <= budget {
+            lo = mid
+        } else {
+            hi = mid
+        }
     }
     shares(lo)
 }
@@ -405,7 +419,13 @@ struct TileResult {
 /// baseline), chosen at run time so one binary runs everywhere. The copies compute the same
 /// bits: Rust never contracts a multiply and an add into an FMA, and every other operation is
 /// correctly rounded whatever its encoding.
-fn render_tile_for_cpu(wave: &mut Wavefront, pixels: &[(u32, u32)], sums: &mut [PixelSums], features: &mut [FeatureSums], counts: &[u32]) -> TileResult {
+fn render_tile_for_cpu(
+    wave: &mut Wavefront,
+    pixels: &[(u32, u32)],
+    sums: &mut [PixelSums],
+    features: &mut [FeatureSums],
+    counts: &[u32],
+) -> TileResult {
     #[cfg(target_arch = "x86_64")]
     if let Some(copy) = isa::COPIES.iter().find(|copy| (copy.supported)()) {
         // SAFETY: the CPU has every feature this copy was compiled for.
@@ -455,10 +475,7 @@ mod isa {
     copy!(v4, ["avx2", "fma", "bmi1", "bmi2", "lzcnt", "movbe", "f16c", "avx512f", "avx512bw", "avx512cd", "avx512dq", "avx512vl"]);
 
     /// Widest first (x86-64-v4, then -v3): the first supported copy is the one to run.
-    pub const COPIES: [Copy; 2] = [
-        Copy { supported: v4::supported, render: v4::render },
-        Copy { supported: v3::supported, render: v3::render },
-    ];
+    pub const COPIES: [Copy; 2] = [Copy { supported: v4::supported, render: v4::render }, Copy { supported: v3::supported, render: v3::render }];
 }
 
 /// Adds the next `counts[i]` samples of pixel `pixels[i]` to `sums[i]`, and their features to

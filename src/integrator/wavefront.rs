@@ -122,7 +122,16 @@ impl<'a> Wavefront<'a> {
             let (x, y) = pixels[slot as usize];
             let stream = sampler.stream(self.pixel_keys[slot as usize], sample);
             self.rays.push(self.camera.ray(x, y, stream.get2(DIM_JITTER)));
-            self.paths.push(PathState { stream, throughput: Vec3A::ONE, radiance: Vec3A::ZERO, bsdf_pdf: Pdf::Discrete(1.0), origin: Vec3A::ZERO, rays: 1, features: PathFeatures::NONE, features_pending: features });
+            self.paths.push(PathState {
+                stream,
+                throughput: Vec3A::ONE,
+                radiance: Vec3A::ZERO,
+                bsdf_pdf: Pdf::Discrete(1.0),
+                origin: Vec3A::ZERO,
+                rays: 1,
+                features: PathFeatures::NONE,
+                features_pending: features,
+            });
         }
         self.live.clear();
         self.live.extend(0..self.paths.len() as u32);

@@ -186,9 +186,8 @@ fn check_obj(obj_path: &Path, text: &str) -> Result<(), Error> {
             }
             _ => continue,
         };
-        let numbers: Vec<f32> = words
-            .map(|w| w.parse::<f32>().map_err(|_| bad(format!("`{kind}`: `{w}` is not a number"))))
-            .collect::<Result<_, _>>()?;
+        let numbers: Vec<f32> =
+            words.map(|w| w.parse::<f32>().map_err(|_| bad(format!("`{kind}`: `{w}` is not a number")))).collect::<Result<_, _>>()?;
         if !arities.contains(&numbers.len()) {
             return Err(bad(format!("`{kind}` with {} numbers (expects {arities:?})", numbers.len())));
         }

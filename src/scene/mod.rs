@@ -102,10 +102,7 @@ impl Scene {
             (lo, hi) = (Vec3A::ZERO, Vec3A::ZERO);
         }
         let radius = 0.5 * (hi - lo).length();
-        lights.extend(extra.point_lights.iter().map(|l| Light::Point {
-            position: l.position.into(),
-            intensity: l.intensity.into(),
-        }));
+        lights.extend(extra.point_lights.iter().map(|l| Light::Point { position: l.position.into(), intensity: l.intensity.into() }));
         lights.extend(extra.spot_lights.iter().map(|l| Light::Spot {
             position: l.position.into(),
             axis: (Vec3A::from(l.look_at) - Vec3A::from(l.position)).normalize(),
@@ -113,10 +110,9 @@ impl Scene {
             cos_falloff_start: (l.cone_angle - l.cone_delta).to_radians().cos(),
             cos_cutoff: l.cone_angle.to_radians().cos(),
         }));
-        lights.extend(extra.dir_lights.iter().map(|l| Light::Directional {
-            direction: Vec3A::from(l.direction).normalize(),
-            irradiance: l.irradiance.into(),
-        }));
+        lights.extend(
+            extra.dir_lights.iter().map(|l| Light::Directional { direction: Vec3A::from(l.direction).normalize(), irradiance: l.irradiance.into() }),
+        );
         let default_environment = lights.is_empty() && extra.environment.is_none();
         let environment = if default_environment { Some(Vec3A::ONE) } else { extra.environment };
         if let Some(radiance) = environment {
@@ -187,7 +183,11 @@ impl Scene {
                 let ns = if ns.dot(ng) < 0.0 { -ns } else { ns };
                 // A consistent frame: where wo lies between the geometric and the shading
                 // tangent planes, shade with the geometric normal (no black rims, no leaks).
-                if wo.dot(ns) * wo.dot(ng) > 0.0 { ns } else { ng }
+                if wo.dot(ns) * wo.dot(ng) > 0.0 {
+                    ns
+                } else {
+                    ng
+                }
             }
             None => ng,
         };

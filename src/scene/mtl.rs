@@ -45,9 +45,7 @@ pub fn parse(path: &Path, text: &str) -> Result<Vec<tobj::Material>, Error> {
             }
         };
         // A texture statement may carry options (`-s 1 1 1 file.png`): the file is last.
-        let texture = || -> Result<String, Error> {
-            rest.last().map(|s| s.to_string()).ok_or_else(|| bad("missing file name"))
-        };
+        let texture = || -> Result<String, Error> { rest.last().map(|s| s.to_string()).ok_or_else(|| bad("missing file name")) };
         match key {
             "Ka" => m.ambient = Some(colour()?),
             "Kd" => m.diffuse = Some(colour()?),

@@ -93,17 +93,43 @@ pub fn temp_dir(name: &str) -> PathBuf {
 pub fn icosphere(levels: u32, radius: f32, centre: Vec3A) -> (Vec<Vec3A>, Vec<[u32; 3]>) {
     let t = (1.0 + 5f32.sqrt()) / 2.0;
     let mut positions: Vec<Vec3A> = [
-        (-1.0, t, 0.0), (1.0, t, 0.0), (-1.0, -t, 0.0), (1.0, -t, 0.0),
-        (0.0, -1.0, t), (0.0, 1.0, t), (0.0, -1.0, -t), (0.0, 1.0, -t),
-        (t, 0.0, -1.0), (t, 0.0, 1.0), (-t, 0.0, -1.0), (-t, 0.0, 1.0),
+        (-1.0, t, 0.0),
+        (1.0, t, 0.0),
+        (-1.0, -t, 0.0),
+        (1.0, -t, 0.0),
+        (0.0, -1.0, t),
+        (0.0, 1.0, t),
+        (0.0, -1.0, -t),
+        (0.0, 1.0, -t),
+        (t, 0.0, -1.0),
+        (t, 0.0, 1.0),
+        (-t, 0.0, -1.0),
+        (-t, 0.0, 1.0),
     ]
     .iter()
     .map(|&(x, y, z)| Vec3A::new(x, y, z).normalize())
     .collect();
     let mut faces: Vec<[u32; 3]> = vec![
-        [0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2],
-        [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5],
-        [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1],
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
     ];
     for _ in 0..levels {
         let mut midpoints: HashMap<(u32, u32), u32> = HashMap::new();
@@ -146,7 +172,12 @@ impl Reference {
         let (mut mean, mut stderr) = (Vec::new(), Vec::new());
         for y in 0..h {
             for x in 0..w {
-                let quad = [(2 * y) * self.width + 2 * x, (2 * y) * self.width + 2 * x + 1, (2 * y + 1) * self.width + 2 * x, (2 * y + 1) * self.width + 2 * x + 1];
+                let quad = [
+                    (2 * y) * self.width + 2 * x,
+                    (2 * y) * self.width + 2 * x + 1,
+                    (2 * y + 1) * self.width + 2 * x,
+                    (2 * y + 1) * self.width + 2 * x + 1,
+                ];
                 mean.push(quad.iter().map(|&i| self.mean[i]).sum::<Vec3A>() / 4.0);
                 stderr.push(quad.iter().map(|&i| self.stderr[i] * self.stderr[i]).sum::<Vec3A>().powf(0.5) / 4.0);
             }
@@ -178,11 +209,13 @@ pub fn block_means(film: &Film, block: u32) -> Vec<[(f64, f64); 3]> {
 /// Šidák-corrected |z| bound for family-wise level `alpha` over all blocks and channels.
 pub fn block_z(a: &Film, b: &Film, block: u32, alpha: f64) -> (f64, f64) {
     let (ma, mb) = (block_means(a, block), block_means(b, block));
-    let worst = ma
-        .iter()
-        .zip(&mb)
-        .flat_map(|(x, y)| (0..3).map(move |c| (x[c].0 - y[c].0) / x[c].1.hypot(y[c].1)))
-        .fold(0.0f64, |m, z| if z.is_nan() { f64::INFINITY } else { m.max(z.abs()) });
+    let worst = ma.iter().zip(&mb).flat_map(|(x, y)| (0..3).map(move |c| (x[c].0 - y[c].0) / x[c].1.hypot(y[c].1))).fold(0.0f64, |m, z| {
+        if z.is_nan() {
+            f64::INFINITY
+        } else {
+            m.max(z.abs())
+        }
+    });
     (worst, z_bound(alpha, 3 * ma.len()))
 }
 
@@ -193,7 +226,11 @@ pub fn z_bound(alpha: f64, tests: usize) -> f64 {
     let (mut lo, mut hi) = (0.0, 40.0);
     for _ in 0..100 {
         let mid = 0.5 * (lo + hi);
-        if fastpt::testing::two_sided_p_value(mid) > per_test { lo = mid } else { hi = mid }
+        if fastpt::testing::two_sided_p_value(mid) > per_test {
+            lo = mid
+        } else {
+            hi = mid
+        }
     }
     hi
 }

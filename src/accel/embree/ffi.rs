@@ -148,14 +148,7 @@ struct QueryArguments {
 
 impl QueryArguments {
     fn new(context: &mut QueryContext, flags: u32) -> Self {
-        QueryArguments {
-            flags,
-            feature_mask: FEATURE_FLAG_ALL,
-            context,
-            filter: ptr::null(),
-            callback: ptr::null(),
-            min_width_distance_factor: 0.0,
-        }
+        QueryArguments { flags, feature_mask: FEATURE_FLAG_ALL, context, filter: ptr::null(), callback: ptr::null(), min_width_distance_factor: 0.0 }
     }
 }
 
@@ -293,12 +286,7 @@ impl Scene {
         Ok(scene)
     }
 
-    fn attach_triangles(
-        &self,
-        positions: &[Vec3A],
-        indices: &[[u32; 3]],
-        quality: sys::RTCBuildQuality,
-    ) -> Result<(), Error> {
+    fn attach_triangles(&self, positions: &[Vec3A], indices: &[[u32; 3]], quality: sys::RTCBuildQuality) -> Result<(), Error> {
         let device = &self.device;
         // SAFETY: a live device.
         let geometry = unsafe { sys::rtcNewGeometry(device.handle, sys::RTCGeometryType::TRIANGLE) };
@@ -312,15 +300,8 @@ impl Scene {
         // SAFETY: `geometry` is live until the release below. Each buffer Embree allocates holds
         // `len` items of `size_of::<T>()` bytes (16-byte aligned, with Embree's tail padding), so
         // the slice written is exactly that allocation.
-        unsafe fn fill<T: Copy>(
-            geometry: sys::RTCGeometry,
-            kind: sys::RTCBufferType,
-            format: sys::RTCFormat,
-            data: &[T],
-        ) -> bool {
-            let dst = unsafe {
-                sys::rtcSetNewGeometryBuffer(geometry, kind, 0, format, size_of::<T>(), data.len())
-            };
+        unsafe fn fill<T: Copy>(geometry: sys::RTCGeometry, kind: sys::RTCBufferType, format: sys::RTCFormat, data: &[T]) -> bool {
+            let dst = unsafe { sys::rtcSetNewGeometryBuffer(geometry, kind, 0, format, size_of::<T>(), data.len()) };
             if !dst.is_null() {
                 unsafe { std::slice::from_raw_parts_mut(dst as *mut T, data.len()) }.copy_from_slice(data);
             }
@@ -351,13 +332,7 @@ impl Scene {
     /// Closest hit for the lanes `valid` marks (ignored for N = 1). Misses keep
     /// `hit.geom_id == INVALID_ID`, which the caller must set beforehand.
     #[inline]
-    pub fn intersect<const N: usize>(
-        &self,
-        valid: &ValidMask<N>,
-        packet: &mut RayHitPacket<N>,
-        context: &mut QueryContext,
-        flags: u32,
-    ) {
+    pub fn intersect<const N: usize>(&self, valid: &ValidMask<N>, packet: &mut RayHitPacket<N>, context: &mut QueryContext, flags: u32) {
         const { assert!(matches!(N, 1 | 4 | 8 | 16)) };
         let mut args = QueryArguments::new(context, flags);
         let (v, p, a) = (valid.0.as_ptr(), packet as *mut RayHitPacket<N>, &mut args as *mut QueryArguments);
@@ -376,12 +351,7 @@ impl Scene {
 
     /// Occlusion for the lanes `valid` marks: Embree sets `tfar` to -inf where occluded.
     #[inline]
-    pub fn occluded<const N: usize>(
-        &self,
-        valid: &ValidMask<N>,
-        packet: &mut RayPacket<N>,
-        context: &mut QueryContext,
-    ) {
+    pub fn occluded<const N: usize>(&self, valid: &ValidMask<N>, packet: &mut RayPacket<N>, context: &mut QueryContext) {
         const { assert!(matches!(N, 1 | 4 | 8 | 16)) };
         let mut args = QueryArguments::new(context, QUERY_FLAG_INCOHERENT);
         let (v, p, a) = (valid.0.as_ptr(), packet as *mut RayPacket<N>, &mut args as *mut QueryArguments);

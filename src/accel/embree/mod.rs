@@ -17,10 +17,7 @@
 
 mod ffi;
 
-pub use ffi::{
-    check_version, HitLanes, QueryContext, RayHitPacket, RayLanes, RayPacket, ValidMask, INVALID_ID,
-    LAYOUT_VERSIONS,
-};
+pub use ffi::{check_version, HitLanes, QueryContext, RayHitPacket, RayLanes, RayPacket, ValidMask, INVALID_ID, LAYOUT_VERSIONS};
 
 use crate::accel::{Backend, BuildOptions, Coherence, Hit, Mesh, Quality, Ray};
 use crate::error::Error;
@@ -41,10 +38,7 @@ pub struct EmbreeBackend {
 pub fn build(mesh: &Mesh, options: BuildOptions) -> Result<EmbreeBackend, Error> {
     let vertices = mesh.positions.len();
     if let Some(i) = mesh.indices.iter().position(|t| t.iter().any(|&v| v as usize >= vertices)) {
-        return Err(Error::msg(format!(
-            "embree: triangle {i} has index {:?} past the {vertices} vertices",
-            mesh.indices[i]
-        )));
+        return Err(Error::msg(format!("embree: triangle {i} has index {:?} past the {vertices} vertices", mesh.indices[i])));
     }
     let device = new_device()?;
     let (quality, name) = match options.quality {
@@ -53,12 +47,7 @@ pub fn build(mesh: &Mesh, options: BuildOptions) -> Result<EmbreeBackend, Error>
         Quality::High => (sys::RTCBuildQuality::HIGH, "high"),
     };
     let flags = if options.robust { sys::RTCSceneFlags::ROBUST } else { sys::RTCSceneFlags::NONE };
-    let description = format!(
-        "embree {} ({}), quality {name}, robust {}",
-        version(&device),
-        isa(&device),
-        if options.robust { "on" } else { "off" }
-    );
+    let description = format!("embree {} ({}), quality {name}, robust {}", version(&device), isa(&device), if options.robust { "on" } else { "off" });
     let scene = ffi::Scene::new(device, mesh.positions, mesh.indices, quality, flags)?;
     Ok(EmbreeBackend { scene, robust: options.robust, description })
 }
@@ -66,20 +55,14 @@ pub fn build(mesh: &Mesh, options: BuildOptions) -> Result<EmbreeBackend, Error>
 /// The library's version and the ISA its kernels run, e.g. "Embree 4.4.0, AVX512 kernels".
 pub fn version_info() -> Result<String, Error> {
     let device = new_device()?;
-    Ok(format!(
-        "Embree {}, {} kernels; linked from {}",
-        version(&device),
-        isa(&device),
-        env!("FASTPT_EMBREE_ORIGIN")
-    ))
+    Ok(format!("Embree {}, {} kernels; linked from {}", version(&device), isa(&device), env!("FASTPT_EMBREE_ORIGIN")))
 }
 
 /// `FASTPT_EMBREE_CONFIG` passes rtcNewDevice options through, e.g. `verbose=2` or `isa=avx2`.
 /// Embree's `threads=N` is process-wide, not per device.
 fn new_device() -> Result<ffi::Device, Error> {
     let config = std::env::var("FASTPT_EMBREE_CONFIG").unwrap_or_default();
-    let config =
-        CString::new(config).map_err(|_| Error::msg("FASTPT_EMBREE_CONFIG must not contain a NUL byte"))?;
+    let config = CString::new(config).map_err(|_| Error::msg("FASTPT_EMBREE_CONFIG must not contain a NUL byte"))?;
     ffi::Device::new(&config)
 }
 
@@ -95,10 +78,7 @@ fn isa(device: &ffi::Device) -> &'static str {
     use sys::RTCDeviceProperty as P;
     let native = |p| device.property(p) != 0;
     #[cfg(target_arch = "x86_64")]
-    let (avx2, sse42) = (
-        is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma"),
-        is_x86_feature_detected!("sse4.2"),
-    );
+    let (avx2, sse42) = (is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma"), is_x86_feature_detected!("sse4.2"));
     #[cfg(not(target_arch = "x86_64"))]
     let (avx2, sse42) = (false, false);
     if native(P::NATIVE_RAY16_SUPPORTED) {
@@ -165,12 +145,7 @@ impl EmbreeBackend {
 
     /// One packet of N occlusion queries; occluded lanes come back with `tfar == -inf`.
     #[inline]
-    pub fn occluded_packet<const N: usize>(
-        &self,
-        context: &mut QueryContext,
-        valid: &ValidMask<N>,
-        packet: &mut RayPacket<N>,
-    ) {
+    pub fn occluded_packet<const N: usize>(&self, context: &mut QueryContext, valid: &ValidMask<N>, packet: &mut RayPacket<N>) {
         self.scene.occluded(valid, packet, context);
     }
 
