@@ -810,6 +810,6 @@ mod tests {
             features: None,
         };
         let film = acc.film(Estimator::EstimateBuffer);
-        assert!((film.variance_of_mean[0].x as f64 - pooled[0].x / 2.0).abs() < 1e-6, "pooled variance over the pixel's own count");
+        assert!((film.variance_of_mean[0].x - pooled[0].x / 2.0).abs() < 1e-6, "pooled variance over the pixel's own count");
     }
 }

@@ -19,7 +19,7 @@ use glam::Vec3A;
 /// path differs from Ke by up to 3·10⁻⁵ relative), so zero-variance pixels get that much.
 fn combined_se(film: &Film, r: &Reference, i: usize, c: usize) -> f64 {
     let rounding = 1e-4 * r.mean[i][c] as f64;
-    (film.variance_of_mean[i][c] as f64 + (r.stderr[i][c] as f64).powi(2) + rounding * rounding).sqrt()
+    (film.variance_of_mean[i][c] + (r.stderr[i][c] as f64).powi(2) + rounding * rounding).sqrt()
 }
 
 /// Checks calibration (if `calibration`) and the bias of the image and block means.

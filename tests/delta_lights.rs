@@ -73,7 +73,7 @@ fn assert_matches(test: &str, args: &[&str], expected: &[f64]) {
         for c in 0..3 {
             let got = film.mean[i][c] as f64;
             // Per-sample variance (pooled over the 3×3 neighbourhood) from the variance of the mean.
-            let sample_var = film.variance_of_mean[i][c] as f64 * film.spp[i] as f64;
+            let sample_var = film.variance_of_mean[i][c] * film.spp[i] as f64;
             let tolerance = F32_SPREAD * want.abs().max(1e-6);
             if sample_var <= tolerance * tolerance {
                 exact += 1;
@@ -81,7 +81,7 @@ fn assert_matches(test: &str, args: &[&str], expected: &[f64]) {
                 assert!((got - want).abs() <= tolerance, "pixel {i} channel {c}: {got} vs {want} (exact)");
                 continue;
             }
-            let p = pixel_p_value(got, film.variance_of_mean[i][c] as f64, *want, 0.0);
+            let p = pixel_p_value(got, film.variance_of_mean[i][c], *want, 0.0);
             worst = worst.min(p);
             assert!(p > alpha, "pixel {i} channel {c}: {got} vs {want}, p = {p:.2e} < {alpha:.2e}");
         }

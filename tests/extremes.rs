@@ -324,7 +324,7 @@ fn grazing_rays_stay_finite_and_gain_nothing() {
             let mut worst: f64 = 0.0;
             for (m, v) in film.mean.iter().zip(&film.variance_of_mean) {
                 for c in 0..3 {
-                    let (m, se) = (m[c] as f64, (v[c] as f64).sqrt());
+                    let (m, se) = (m[c] as f64, v[c].sqrt());
                     // f32 rounding of an exact per-sample value allows 1e-6 of it.
                     let excess = (m - hi * (1.0 + 1e-6)).max(lo * (1.0 - 1e-6) - m).max(0.0);
                     worst = worst.max(if excess == 0.0 { 0.0 } else { excess / se });

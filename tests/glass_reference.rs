@@ -56,12 +56,14 @@ fn agrees(scene: &str, data: &str, args: &[&str]) {
     let bound = z_bound(1e-3, 3 * blocks.len());
     let worst = blocks.iter().flat_map(|b| (0..3).map(|c| mean_z(b, c).abs())).fold(0.0, f64::max);
     report += &format!(", worst of {} block means |z| {worst:.2} (bound {bound:.2})", 3 * blocks.len());
+    #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-aware: a NaN z fails.
     if !(worst <= bound) {
         failures.push("a block mean is off".to_string());
     }
     let all: Vec<usize> = (0..n).collect();
     let image: Vec<f64> = (0..3).map(|c| mean_z(&all, c)).collect();
     report += &format!(", image means z {:.2}, {:.2}, {:.2}", image[0], image[1], image[2]);
+    #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-aware: a NaN z fails.
     if image.iter().any(|z| !(z.abs() < 4.0)) {
         failures.push("an image mean is off".to_string());
     }

@@ -44,7 +44,7 @@ fn the_standard_error_layer_matches_the_spread_of_means_over_seeds() {
             let means: Vec<f64> = films.iter().map(|f| f.mean[i][c] as f64).collect();
             let m = means.iter().sum::<f64>() / 16.0;
             empirical.push(means.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / 15.0);
-            reported.push(films.iter().map(|f| f.variance_of_mean[i][c] as f64).sum::<f64>() / 16.0);
+            reported.push(films.iter().map(|f| f.variance_of_mean[i][c]).sum::<f64>() / 16.0);
         }
     }
     let n = empirical.len() as f64;

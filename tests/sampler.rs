@@ -25,7 +25,7 @@ fn sobol_beats_independent_at_equal_spp_without_bias() {
     let n = r.mean.len() as f64;
     for c in 0..3 {
         let diff = sobol.mean.iter().zip(&r.mean).map(|(a, b)| (a[c] - b[c]) as f64).sum::<f64>() / n;
-        let var = independent.variance_of_mean.iter().zip(&r.stderr).map(|(v, s)| v[c] as f64 + (s[c] as f64).powi(2)).sum::<f64>() / (n * n);
+        let var = independent.variance_of_mean.iter().zip(&r.stderr).map(|(v, s)| v[c] + (s[c] as f64).powi(2)).sum::<f64>() / (n * n);
         let z = diff / var.sqrt();
         eprintln!("channel {c}: image mean z {z:.2}");
         assert!(z.abs() < 3.0, "sobol's image mean is off by {z:.2} standard errors in channel {c}");

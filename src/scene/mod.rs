@@ -145,6 +145,7 @@ impl Scene {
     pub fn precision_warning(&self, eye: Vec3A) -> Option<String> {
         let size = (self.bounds.1 - self.bounds.0).length();
         let distance = self.bounds.0.abs().max(self.bounds.1.abs()).max(eye.abs()).max_element();
+        #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-aware: a NaN distance warns nothing.
         if !(distance > FAR_LIMIT * size) {
             return None;
         }

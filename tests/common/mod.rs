@@ -37,7 +37,7 @@ pub fn image_mean(film: &Film) -> [(f64, f64); 3] {
     let mut out = [(0.0, 0.0); 3];
     for (c, o) in out.iter_mut().enumerate() {
         let mean = film.mean.iter().map(|m| m[c] as f64).sum::<f64>() / n;
-        let var = film.variance_of_mean.iter().map(|v| v[c] as f64).sum::<f64>() / (n * n);
+        let var = film.variance_of_mean.iter().map(|v| v[c]).sum::<f64>() / (n * n);
         *o = (mean, var.sqrt());
     }
     out
@@ -197,7 +197,7 @@ pub fn block_means(film: &Film, block: u32) -> Vec<[(f64, f64); 3]> {
             let n = pixels.len() as f64;
             out.push([0, 1, 2].map(|c| {
                 let mean = pixels.iter().map(|&i| film.mean[i][c] as f64).sum::<f64>() / n;
-                let var = pixels.iter().map(|&i| film.variance_of_mean[i][c] as f64).sum::<f64>() / (n * n);
+                let var = pixels.iter().map(|&i| film.variance_of_mean[i][c]).sum::<f64>() / (n * n);
                 (mean, var.sqrt())
             }));
         }
