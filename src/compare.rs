@@ -312,12 +312,7 @@ fn run(args: &Args) -> Result<bool, Error> {
 /// SSIM of an R, G, B layer against its reference (`ssim::ssim`); `None` for other layers
 /// and for images smaller than its window.
 fn rgb_ssim(image: &Layer, reference: &Layer) -> Option<f64> {
-    if image.names != ["R", "G", "B"] {
-        return None;
-    }
-    let pixels =
-        |l: &Layer| -> Vec<Vec3A> { (0..l.width * l.height).map(|i| Vec3A::new(l.channels[0][i], l.channels[1][i], l.channels[2][i])).collect() };
-    crate::ssim::ssim(&pixels(image), &pixels(reference), image.width, image.height)
+    crate::ssim::ssim(&image.rgb()?, &reference.rgb()?, image.width, image.height)
 }
 
 /// Runs `fastpt compare`; the exit code is 0, 1 when relMSE exceeds `--max-relmse`, 2 on error.

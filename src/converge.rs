@@ -241,8 +241,8 @@ fn mean_spp(film: &Film) -> f64 {
 fn measure(variant: &Variant, budgets: &Budgets, reference: &[Vec3A]) -> Result<Vec<Row>, Error> {
     let job = &variant.job;
     let backend = build_backend(&variant.options, job)?;
-    let mut film = Accumulator::with_features(job.camera.width, job.camera.height, job.settings.features)
-        .with_exponent(crate::film::sum_exponent(job.scene.lights.brightness()));
+    let mut film =
+        Accumulator::with_features(job.camera.width, job.camera.height, job.settings.features).with_exponent(job.scene.lights.sum_exponent());
     let mut seconds = 0.0;
     let list: Vec<f64> = match budgets {
         Budgets::Spp(list) => list.iter().map(|&n| n as f64).collect(),
@@ -301,14 +301,11 @@ fn reference_path(csv: &Path) -> PathBuf {
 /// The reference's main RGB layer, checked against the render's size.
 fn read_reference(path: &Path, (width, height): (u32, u32)) -> Result<Vec<Vec3A>, Error> {
     let layer = crate::film::read_layer(path, "")?;
-    if layer.names != ["R", "G", "B"] {
-        return Err(Error::at(path, format!("the main layer has channels {}, not R, G, B", layer.names.join(", "))));
-    }
+    let pixels = layer.rgb().ok_or_else(|| Error::at(path, format!("the main layer has channels {}, not R, G, B", layer.names.join(", "))))?;
     if (layer.width, layer.height) != (width as usize, height as usize) {
         return Err(Error::at(path, format!("size {}x{} differs from the render's {width}x{height}", layer.width, layer.height)));
     }
-    let c = &layer.channels;
-    Ok((0..layer.width * layer.height).map(|i| Vec3A::new(c[0][i], c[1][i], c[2][i])).collect())
+    Ok(pixels)
 }
 
 fn render_reference(base: &Variant, spp: u32, path: &Path) -> Result<Vec<Vec3A>, Error> {

@@ -22,7 +22,7 @@ pub const DECISION_EVERY: u32 = 4;
 pub const RADIANCE_LIMIT: f32 = 4294967296.0;
 
 /// The power of two a render's exact sums are scaled by, from its lights' `brightness`
-/// (`LightCollection::brightness`): radiance then lies within the grid's range
+/// (`LightCollection::sum_exponent`): radiance then lies within the grid's range
 /// (2^−41 to `RADIANCE_LIMIT` kept exactly) relative to it, whatever the scene's units. A
 /// scene with walls emitting 10^−30 or 10^30 renders as one emitting 1.
 pub fn sum_exponent(brightness: f32) -> i32 {
@@ -31,6 +31,14 @@ pub fn sum_exponent(brightness: f32) -> i32 {
     } else {
         0
     }
+}
+
+/// 2^e, built from its bits: it is taken twice per sample, where `powi`'s loop of
+/// multiplications would cost more. `sum_exponent`'s range keeps 2e a normal f64 exponent.
+#[inline]
+fn pow2(e: i32) -> f64 {
+    debug_assert!((-1022..=1023).contains(&e), "2^{e} is not a normal f64");
+    f64::from_bits(((1023 + e) as u64) << 52)
 }
 
 /// A sum of reals kept exactly on the grid of multiples of 2^-64, as a 192-bit two's
@@ -153,7 +161,7 @@ impl Buffer {
     fn add(&mut self, l: DVec3) {
         let sq = l * l;
         // Powers of two, so scaling rounds nothing.
-        let (scale, scale_sq) = (2f64.powi(-self.exponent), 2f64.powi(-2 * self.exponent));
+        let (scale, scale_sq) = (pow2(-self.exponent), pow2(-2 * self.exponent));
         self.count += 1;
         for c in 0..3 {
             self.sum[c].add(l[c] * scale);
@@ -177,7 +185,7 @@ impl Buffer {
     }
 
     pub fn moments(&self) -> Moments {
-        let f64s = |sums: &[ExactSum; 3], power: i32| DVec3::new(sums[0].to_f64(), sums[1].to_f64(), sums[2].to_f64()) * 2f64.powi(power);
+        let f64s = |sums: &[ExactSum; 3], power: i32| DVec3::new(sums[0].to_f64(), sums[1].to_f64(), sums[2].to_f64()) * pow2(power);
         Moments {
             count: self.count,
             sum: f64s(&self.sum, self.exponent),
@@ -226,7 +234,7 @@ impl PixelSums {
     #[inline]
     pub fn add(&mut self, l: Vec3A, rays: u32) -> bool {
         self.rays += rays as u64;
-        let usable = l.is_finite() && (l.abs().max_element() as f64) < RADIANCE_LIMIT as f64 * 2f64.powi(self.decision.exponent);
+        let usable = l.is_finite() && (l.abs().max_element() as f64) < RADIANCE_LIMIT as f64 * pow2(self.decision.exponent);
         let l = if usable { l.as_dvec3() } else { DVec3::ZERO };
         if self.next_index().is_multiple_of(DECISION_EVERY) {
             self.decision.add(l);
@@ -557,6 +565,12 @@ impl Layer {
     pub fn slices(&self) -> Vec<&[f32]> {
         self.channels.iter().map(Vec::as_slice).collect()
     }
+
+    /// The pixels of an R, G, B layer; `None` for a layer with other channels.
+    pub fn rgb(&self) -> Option<Vec<Vec3A>> {
+        let [r, g, b] = self.channels.as_slice() else { return None };
+        (self.names == ["R", "G", "B"]).then(|| (0..r.len()).map(|i| Vec3A::new(r[i], g[i], b[i])).collect())
+    }
 }
 
 pub(crate) fn describe_layer(name: &str) -> String {
@@ -630,11 +644,8 @@ pub fn read_layer(path: &Path, name: &str) -> Result<Layer, Error> {
 /// Reads layer `layer` of an EXR ("" for the main one) as RGB pixels, as written by `write`.
 pub fn read_exr_rgb(path: &Path, layer: &str) -> Result<(u32, u32, Vec<Vec3A>), Error> {
     let l = read_layer(path, layer)?;
-    if l.names != ["R", "G", "B"] {
-        return Err(Error::at(path, format!("{} is not RGB (its channels: {})", describe_layer(layer), l.names.join(", "))));
-    }
-    let [r, g, b] = [&l.channels[0], &l.channels[1], &l.channels[2]];
-    Ok((l.width as u32, l.height as u32, (0..r.len()).map(|i| Vec3A::new(r[i], g[i], b[i])).collect()))
+    let pixels = l.rgb().ok_or_else(|| Error::at(path, format!("{} is not RGB (its channels: {})", describe_layer(layer), l.names.join(", "))))?;
+    Ok((l.width as u32, l.height as u32, pixels))
 }
 
 #[cfg(test)]
@@ -711,6 +722,13 @@ mod tests {
     fn unknown_extension_is_an_error() {
         assert!(Format::from_path(Path::new("x.jpg")).is_err());
         assert_eq!(Format::from_path(Path::new("x.EXR")).unwrap(), Format::Exr);
+    }
+
+    #[test]
+    fn powers_of_two_from_bits_are_exact() {
+        for e in [-800, -400, -64, -1, 0, 1, 41, 400, 800] {
+            assert_eq!(pow2(e), 2f64.powi(e), "2^{e}");
+        }
     }
 
     #[test]
