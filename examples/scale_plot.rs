@@ -17,7 +17,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let column = |name: &str| header.iter().position(|h| *h == name).ok_or(format!("no column {name}"));
     let (renderer, triangles) = (column("renderer")?, column("triangles")?);
     let mut names: Vec<&str> = rows.iter().map(|r| r[renderer]).collect();
-    names.dedup();
     names.sort_unstable();
     names.dedup();
     for (key, label, file) in [

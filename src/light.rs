@@ -100,10 +100,10 @@ impl LightCollection {
         LightCollection { lights, selection, tri_light, environment, samples_points, brightness }
     }
 
-    /// The largest radiance, in order of magnitude, that the lights put into the scene: what
-    /// the film scales its exact sums by (`film::sum_exponent`); 0 without lights.
-    pub fn brightness(&self) -> f32 {
-        self.brightness
+    /// The power of two the film scales this scene's exact sums by: `film::sum_exponent` of
+    /// the largest radiance, in order of magnitude, that the lights put into the scene.
+    pub fn sum_exponent(&self) -> i32 {
+        crate::film::sum_exponent(self.brightness)
     }
 
     pub fn len(&self) -> usize {

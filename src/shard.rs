@@ -88,7 +88,7 @@ pub fn plan(options: &Options, job: &mut Job) -> Result<Option<Plan>, Error> {
         crate::film::check_creatable(state)?;
     }
     let (w, h) = (job.camera.width, job.camera.height);
-    let exponent = crate::film::sum_exponent(job.scene.lights.brightness());
+    let exponent = job.scene.lights.sum_exponent();
     let header = Header { width: w, height: h, samples: 0..0, seed: job.settings.seed, hash: image_hash(options, job)?, exponent };
     let film = match (&options.samples, &options.resume) {
         (Some(samples), _) => {

@@ -145,8 +145,7 @@ pub fn render(
     settings: &RenderSettings,
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<(Film, RenderStats), crate::error::Error> {
-    let film = Accumulator::with_features(camera.width, camera.height, settings.features)
-        .with_exponent(crate::film::sum_exponent(scene.lights.brightness()));
+    let film = Accumulator::with_features(camera.width, camera.height, settings.features).with_exponent(scene.lights.sum_exponent());
     let (film, stats) = render_observed(scene, camera, backend, settings, film, progress, &mut |_, _| ControlFlow::Continue(()))?;
     Ok((film.film(settings.estimator()), stats))
 }

@@ -187,9 +187,10 @@ impl<'a> Wavefront<'a> {
                 let le = lights.environment_radiance();
                 if le != Vec3A::ZERO {
                     let weight = bsdf_weight(strategy, state.bsdf_pdf, || lights.pdf_environment());
-                    state.radiance += state.throughput * le * weight;
+                    let emitted = state.throughput * le * weight;
+                    state.radiance += emitted;
                     if depth == 1 && state.features_pending {
-                        state.features.emitted = state.throughput * le * weight;
+                        state.features.emitted = emitted;
                     }
                 }
                 continue;
@@ -198,9 +199,10 @@ impl<'a> Wavefront<'a> {
             if le != Vec3A::ZERO {
                 let p_light = || lights.pdf_triangle(hit.prim, state.origin, ray.org + hit.t * ray.dir, ray.dir);
                 let weight = bsdf_weight(strategy, state.bsdf_pdf, p_light);
-                state.radiance += state.throughput * le * weight;
+                let emitted = state.throughput * le * weight;
+                state.radiance += emitted;
                 if depth == 1 && state.features_pending {
-                    state.features.emitted = state.throughput * le * weight;
+                    state.features.emitted = emitted;
                 }
             }
             if depth > settings.max_depth {

@@ -72,8 +72,10 @@ fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>) -> Res
         .map(|m| {
             let diffuse_texture = match &m.diffuse_texture {
                 Some(name) => {
-                    sources.push(dir.join(name));
-                    Some(Arc::new(ImageTexture::load(&dir.join(name))?))
+                    let path = dir.join(name);
+                    let texture = ImageTexture::load(&path)?;
+                    sources.push(path);
+                    Some(Arc::new(texture))
                 }
                 None => None,
             };
