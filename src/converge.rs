@@ -254,6 +254,17 @@ fn measure(variant: &Variant, budgets: &Budgets, reference: &[Vec3A]) -> Result<
             Budgets::Spp(_) => RenderSettings { spp: budget as u32, time: None, ..job.settings.clone() },
             Budgets::Seconds(_) => RenderSettings { spp: u32::MAX, time: Some(budget - seconds), ..job.settings.clone() },
         };
+        // An adaptive render's pixels are done when it ends (their weights spent), so each
+        // budget is rendered afresh; uniform renders go on from the last one.
+        if job.settings.adaptive.is_some() {
+            film =
+                Accumulator::with_features(job.camera.width, job.camera.height, job.settings.features).with_exponent(job.scene.lights.sum_exponent());
+            seconds = 0.0;
+        }
+        let settings = match (budgets, &job.settings.adaptive) {
+            (Budgets::Seconds(_), Some(_)) => RenderSettings { time: Some(budget), ..settings },
+            _ => settings,
+        };
         // A pass that overshot an earlier budget may already have used this one up.
         if settings.time.is_none_or(|t| t > 0.0) {
             let (next, stats) = integrator::render_observed(&job.scene, &job.camera, backend.as_ref(), &settings, film, &|_| {}, &mut |_, _| {
@@ -262,7 +273,7 @@ fn measure(variant: &Variant, budgets: &Budgets, reference: &[Vec3A]) -> Result<
             film = next;
             seconds += stats.seconds;
         }
-        let image = film.film(settings.estimator());
+        let image = film.film();
         // A denoised variant's point is the denoised image, at its render time plus this
         // image's denoising time: where its curve meets the plain one, denoising stops paying.
         let (mean, denoise_seconds) = match job.denoise {

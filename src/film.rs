@@ -6,15 +6,6 @@ use crate::material::linear_to_srgb;
 use glam::{DVec3, Vec3A};
 use std::path::{Path, PathBuf};
 
-/// Every `DECISION_EVERY`-th sample of a pixel (indices ≡ 0 modulo it) goes to the decision
-/// buffer, which adaptive sampling alone reads to decide when a pixel stops and where samples
-/// go; the others form the estimate buffer. An adaptive image averages only the estimate
-/// buffer, whose samples never influenced their own count, so stopping cannot bias it (Kirk
-/// and Arvo 1991). A smaller share does not calibrate: with every 4th sample deciding only up
-/// to 256 spp and every 16th after, the caustic calibration test fell to 92.8% of normalized
-/// errors within ±2 (heavy-tailed pixels stopped before their rare paths had shown up).
-pub const DECISION_EVERY: u32 = 4;
-
 /// The largest radiance a sample may have in any channel, relative to its render's scale
 /// (`sum_exponent`), so that its square, an
 /// `ExactSum` term, stays below 2^64. A larger sample is counted and set to zero, as a
@@ -82,6 +73,11 @@ impl ExactSum {
         let (a, b) = (self.0[0] as u128 | (self.0[1] as u128) << 64, other.0[0] as u128 | (other.0[1] as u128) << 64);
         let (low, carry) = a.overflowing_add(b);
         ExactSum([low as u64, (low >> 64) as u64, self.0[2].wrapping_add(other.0[2]).wrapping_add(carry as u64)])
+    }
+
+    /// The exact difference `self − other`.
+    pub fn minus(&self, other: &ExactSum) -> ExactSum {
+        self.merged(&ExactSum([!other.0[0], !other.0[1], !other.0[2]]).merged(&ExactSum([1, 0, 0])))
     }
 
     /// The sum, rounded to f64 (a function of the exact value alone).
@@ -184,6 +180,11 @@ impl Buffer {
         }
     }
 
+    /// The sum of the samples added since `earlier`, a copy of this buffer: exact, then rounded once.
+    pub fn sum_since(&self, earlier: &Buffer) -> DVec3 {
+        DVec3::from_array(std::array::from_fn(|c| self.sum[c].minus(&earlier.sum[c]).to_f64())) * pow2(self.exponent)
+    }
+
     pub fn moments(&self) -> Moments {
         let f64s = |sums: &[ExactSum; 3], power: i32| DVec3::new(sums[0].to_f64(), sums[1].to_f64(), sums[2].to_f64()) * pow2(power);
         Moments {
@@ -204,14 +205,12 @@ impl Buffer {
     }
 }
 
-/// One pixel's samples so far, split into the decision and estimate buffers by their index.
-/// Its samples are `first..first + count()`: a full render starts at 0, a shard of one
-/// (`--samples A..B`) at A.
+/// One pixel's samples so far. Its samples are `first..first + count()`: a full render starts
+/// at 0, a shard of one (`--samples A..B`) at A.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct PixelSums {
     pub first: u32,
-    pub decision: Buffer,
-    pub estimate: Buffer,
+    pub samples: Buffer,
     /// Rays the pixel's samples traced: what its samples cost, for adaptive sampling.
     pub rays: u64,
 }
@@ -220,7 +219,7 @@ impl PixelSums {
     /// Samples taken so far.
     #[inline]
     pub fn count(&self) -> u32 {
-        self.decision.count + self.estimate.count
+        self.samples.count
     }
 
     /// The index of the next sample.
@@ -234,25 +233,62 @@ impl PixelSums {
     #[inline]
     pub fn add(&mut self, l: Vec3A, rays: u32) -> bool {
         self.rays += rays as u64;
-        let usable = l.is_finite() && (l.abs().max_element() as f64) < RADIANCE_LIMIT as f64 * pow2(self.decision.exponent);
-        let l = if usable { l.as_dvec3() } else { DVec3::ZERO };
-        if self.next_index().is_multiple_of(DECISION_EVERY) {
-            self.decision.add(l);
-        } else {
-            self.estimate.add(l);
-        }
+        let usable = l.is_finite() && (l.abs().max_element() as f64) < RADIANCE_LIMIT as f64 * pow2(self.samples.exponent);
+        self.samples.add(if usable { l.as_dvec3() } else { DVec3::ZERO });
         usable
     }
 
     /// Both pixels' samples together: `other`'s range must follow or precede this one's
     /// without overlap (the caller checks), and the sums are exact, so the order does not matter.
     pub fn merged(&self, other: &PixelSums) -> PixelSums {
-        PixelSums {
-            first: self.first.min(other.first),
-            decision: self.decision.merged(&other.decision),
-            estimate: self.estimate.merged(&other.estimate),
-            rays: self.rays + other.rays,
-        }
+        PixelSums { first: self.first.min(other.first), samples: self.samples.merged(&other.samples), rays: self.rays + other.rays }
+    }
+}
+
+/// An adaptive pixel's estimate (`adaptive`): the means of its passes of samples, each weighted
+/// by a weight fixed before the pass was taken (from earlier passes, and its neighbours' samples
+/// of the same pass), the weights summing to 1 once the pixel is done. A pixel's own noisy
+/// estimate decides how many samples it takes, which biases a plain mean of them (pixels that
+/// drew low values stop early); but a weight fixed before its pass cannot depend on that pass's
+/// samples, so each term's expectation is its weight's times the pixel's true mean, and so the
+/// sum's is the true mean. Unlike keeping a share of the samples apart to decide, every sample
+/// counts.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PassWeights {
+    /// Σ w_k · (mean of pass k).
+    pub sum: DVec3,
+    /// Σ w_k: exactly 1 once the pixel is done.
+    pub weight: f64,
+    /// Σ w_k² / n_k over passes of n_k samples: the estimate's variance is the per-sample
+    /// variance times this (1/n for equal weights).
+    pub weight_sq: f64,
+}
+
+/// How much of a pixel's remaining weight, `1 − PassWeights::weight`, a pass takes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Share {
+    /// This fraction (below 1): the pixel takes more passes.
+    Part(f64),
+    /// All of it: the pixel's last pass.
+    Rest,
+}
+
+impl PassWeights {
+    /// Whether the pixel's weights are spent: it takes no more samples.
+    pub fn done(&self) -> bool {
+        self.weight == 1.0
+    }
+
+    /// Adds a pass of `count` samples summing to `sum`, weighted by `share`.
+    pub fn add_pass(&mut self, share: Share, count: u32, sum: DVec3) {
+        debug_assert!(count > 0 && !self.done(), "a pass adds samples to a pixel that is not done");
+        let w = match share {
+            Share::Part(f) => f * (1.0 - self.weight),
+            Share::Rest => 1.0 - self.weight,
+        };
+        self.sum += sum * (w / count as f64);
+        self.weight_sq += w * w / count as f64;
+        self.weight = if share == Share::Rest { 1.0 } else { self.weight + w };
     }
 }
 
@@ -295,15 +331,6 @@ pub struct Features {
     pub emitted: Vec<Vec3A>,
 }
 
-/// Which samples an image averages.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Estimator {
-    /// Every sample: for renders whose sample counts did not depend on the samples.
-    AllSamples,
-    /// The estimate buffer alone: for adaptive renders (see `DECISION_EVERY`).
-    EstimateBuffer,
-}
-
 /// The per-pixel sums of a render in progress, row-major.
 #[derive(Clone, Debug)]
 pub struct Accumulator {
@@ -312,18 +339,19 @@ pub struct Accumulator {
     pub pixels: Vec<PixelSums>,
     /// Per-pixel feature sums, for renders that record features (`RenderSettings::features`).
     pub features: Option<Vec<FeatureSums>>,
+    /// Per-pixel pass weights, once an adaptive render has weighted its first passes.
+    pub weights: Option<Vec<PassWeights>>,
 }
 
 impl Accumulator {
     pub fn new(width: u32, height: u32) -> Accumulator {
-        Accumulator { width, height, pixels: vec![PixelSums::default(); width as usize * height as usize], features: None }
+        Accumulator { width, height, pixels: vec![PixelSums::default(); width as usize * height as usize], features: None, weights: None }
     }
 
     /// The film with its exact sums scaled by 2^−`exponent` (`sum_exponent`).
     pub fn with_exponent(mut self, exponent: i32) -> Accumulator {
         for p in &mut self.pixels {
-            p.decision.exponent = exponent;
-            p.estimate.exponent = exponent;
+            p.samples.exponent = exponent;
         }
         self
     }
@@ -334,25 +362,34 @@ impl Accumulator {
         Accumulator { features: sums, ..Accumulator::new(width, height) }
     }
 
-    /// The image so far: per pixel the mean of `estimator`'s samples, its squared standard
-    /// error and the number of samples taken. The squared standard error is the per-sample
-    /// variance pooled over the pixel's 3×3 neighbourhood (`pooled_variance`), divided by the
-    /// pixel's own count.
-    pub fn film(&self, estimator: Estimator) -> Film {
-        let moments: Vec<Moments> = self
-            .pixels
-            .iter()
-            .map(|p| match estimator {
-                Estimator::AllSamples => p.decision.merged(&p.estimate).moments(),
-                Estimator::EstimateBuffer => p.estimate.moments(),
-            })
-            .collect();
+    /// The image so far: per pixel the mean of its samples, its squared standard error and the
+    /// number of samples taken. The squared standard error is the per-sample variance pooled
+    /// over the pixel's 3×3 neighbourhood (`pooled_variance`), divided by the pixel's count.
+    /// An adaptive render's pixels are their pass-weighted means (`PassWeights`), whose squared
+    /// standard error is that variance times `weight_sq`; a pixel whose weights are not all
+    /// spent (a render stopped early) is normalized by them.
+    pub fn film(&self) -> Film {
+        let moments: Vec<Moments> = self.pixels.iter().map(|p| p.samples.moments()).collect();
         let variance = pooled_variance(self.width, self.height, &moments);
+        let (mean, variance_of_mean) = match &self.weights {
+            None => (
+                moments.iter().map(|m| m.mean().as_vec3().into()).collect(),
+                moments.iter().zip(&variance).map(|(m, v)| *v / m.count.max(1) as f64).collect(),
+            ),
+            Some(weights) => weights
+                .iter()
+                .zip(&variance)
+                .map(|(w, v)| {
+                    let weight = if w.weight > 0.0 { w.weight } else { 1.0 };
+                    (Vec3A::from((w.sum / weight).as_vec3()), *v * (w.weight_sq / (weight * weight)))
+                })
+                .unzip(),
+        };
         Film {
             width: self.width,
             height: self.height,
-            mean: moments.iter().map(|m| m.mean().as_vec3().into()).collect(),
-            variance_of_mean: moments.iter().zip(&variance).map(|(m, v)| *v / m.count.max(1) as f64).collect(),
+            mean,
+            variance_of_mean,
             spp: self.pixels.iter().map(PixelSums::count).collect(),
             features: self.features.as_ref().map(|sums| Features {
                 albedo: sums.iter().map(|f| (f.albedo / f.count.max(1) as f64).as_vec3().into()).collect(),
@@ -406,7 +443,7 @@ pub struct Film {
     /// f64, since squares of f32 radiance leave f32's range (10⁻³⁰ squared is 0 in f32, 10³⁰
     /// squared infinite).
     pub variance_of_mean: Vec<DVec3>,
-    /// Samples taken per pixel (for adaptive renders, the decision buffer's included).
+    /// Samples taken per pixel.
     pub spp: Vec<u32>,
     pub features: Option<Features>,
     /// With `--denoise`, the render before denoising (and `mean` the denoised image).
@@ -774,28 +811,43 @@ mod tests {
     }
 
     #[test]
-    fn samples_split_between_the_buffers_in_index_order() {
+    fn a_pixel_averages_its_samples_and_zeroes_non_finite_ones() {
         let mut p = PixelSums::default();
         for i in 0..10 {
             assert!(p.add(Vec3A::splat(i as f32), 1));
         }
         assert!(!p.add(Vec3A::splat(f32::NAN), 1), "non-finite samples are reported");
-        // Indices 0, 4 and 8 decide; the others (and the zeroed NaN at 10) estimate.
-        assert_eq!(p.decision.count, 3);
-        assert_eq!(p.decision.moments().sum, DVec3::splat(12.0));
-        assert_eq!(p.estimate.count, 8);
-        assert_eq!(p.estimate.moments().sum, DVec3::splat(1.0 + 2.0 + 3.0 + 5.0 + 6.0 + 7.0 + 9.0));
-        let acc = Accumulator { width: 1, height: 1, pixels: vec![p], features: None };
-        let all = acc.film(Estimator::AllSamples);
-        assert_eq!(all.mean[0], Vec3A::splat(45.0 / 11.0));
-        assert_eq!(all.spp, [11]);
-        let estimate = acc.film(Estimator::EstimateBuffer);
-        assert_eq!(estimate.mean[0], Vec3A::splat(33.0 / 8.0));
-        // Sample variance of {1,2,3,5,6,7,9,0} over 8 samples.
-        let values = [1.0f64, 2.0, 3.0, 5.0, 6.0, 7.0, 9.0, 0.0];
-        let m = values.iter().sum::<f64>() / 8.0;
-        let var = values.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / 7.0;
-        assert!((estimate.variance_of_mean[0].x as f64 - var / 8.0).abs() < 1e-6);
+        let acc = Accumulator { width: 1, height: 1, pixels: vec![p], features: None, weights: None };
+        let film = acc.film();
+        assert_eq!(film.mean[0], Vec3A::splat(45.0 / 11.0), "the NaN counts as a zero");
+        assert_eq!(film.spp, [11]);
+        let values: Vec<f64> = (0..10).map(f64::from).chain([0.0]).collect();
+        let m = values.iter().sum::<f64>() / 11.0;
+        let var = values.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / 10.0;
+        assert!((film.variance_of_mean[0].x - var / 11.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn pass_weights_weight_each_pass_mean_and_end_at_exactly_one() {
+        // Passes of 4, 2 and 6 samples with means 1, 4 and 2: a half of the weight, then a
+        // fifth of the remaining half, then the rest (0.4).
+        let mut w = PassWeights::default();
+        w.add_pass(Share::Part(0.5), 4, DVec3::splat(4.0));
+        w.add_pass(Share::Part(0.2), 2, DVec3::splat(8.0));
+        assert!(!w.done());
+        w.add_pass(Share::Rest, 6, DVec3::splat(12.0));
+        assert!(w.done(), "the last pass spends the weight exactly: {}", w.weight);
+        assert!((w.sum.x - (0.5 * 1.0 + 0.1 * 4.0 + 0.4 * 2.0)).abs() < 1e-12);
+        assert!((w.weight_sq - (0.25 / 4.0 + 0.01 / 2.0 + 0.16 / 6.0)).abs() < 1e-12);
+        // The image reads the weighted mean, with the per-sample variance times Σ w²/n.
+        let mut p = PixelSums::default();
+        for v in [0.0, 2.0, 0.0, 2.0] {
+            p.add(Vec3A::splat(v), 1);
+        }
+        let acc = Accumulator { width: 1, height: 1, pixels: vec![p], features: None, weights: Some(vec![w]) };
+        let film = acc.film();
+        assert!((film.mean[0].x as f64 - 1.7).abs() < 1e-6);
+        assert!((film.variance_of_mean[0].x - (4.0 / 3.0) * w.weight_sq).abs() < 1e-12);
     }
 
     #[test]
@@ -824,10 +876,11 @@ mod tests {
         let acc = Accumulator {
             width: 3,
             height: 2,
-            pixels: buffers.iter().map(|&m| PixelSums { estimate: m, ..PixelSums::default() }).collect(),
+            pixels: buffers.iter().map(|&m| PixelSums { samples: m, ..PixelSums::default() }).collect(),
             features: None,
+            weights: None,
         };
-        let film = acc.film(Estimator::EstimateBuffer);
+        let film = acc.film();
         assert!((film.variance_of_mean[0].x - pooled[0].x / 2.0).abs() < 1e-6, "pooled variance over the pixel's own count");
     }
 }

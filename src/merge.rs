@@ -4,7 +4,7 @@
 
 use crate::cli::AovList;
 use crate::error::Error;
-use crate::film::{self, Accumulator, Aov, Estimator};
+use crate::film::{self, Accumulator, Aov};
 use crate::state::{self, Header};
 use std::path::PathBuf;
 
@@ -103,7 +103,7 @@ pub fn run(args: &Args) -> Result<(), Error> {
             *total = if total.count() == 0 { *p } else { total.merged(p) };
         }
     }
-    let image = sums.film(Estimator::AllSamples);
+    let image = sums.film();
     film::write(&image, &args.output, 0.0, &aovs)?;
     let (start, end) = (parts[order[0]].1.samples.start, parts.iter().map(|(_, h)| h.samples.end).max().unwrap_or(0));
     if let Some(path) = &args.state {

@@ -160,7 +160,7 @@ pub fn render(plan: Plan, job: &Job, backend: &dyn Backend, progress: &(dyn Fn(P
     if let Some(path) = &state {
         write_state(path, &header, &film)?;
     }
-    Ok((film.film(job.settings.estimator()), stats))
+    Ok((film.film(), stats))
 }
 
 #[cfg(test)]

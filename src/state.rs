@@ -14,26 +14,25 @@
 //! | 28 | 8 | seed |
 //! | 36 | 16 | image hash (`ImageHash`) |
 //! | 52 | 4 | the sums' scale exponent e (i32): they hold radiance × 2^−e (`film::sum_exponent`) |
-//! | 56 | 304 per pixel | pixels, row-major from the top left (below) |
+//! | 56 | 156 per pixel | pixels, row-major from the top left (below) |
 //! | end − 8 | 8 | FNV-1a 64 of every byte before it |
 //!
-//! A pixel is its decision buffer, then its estimate buffer (`film::DECISION_EVERY`), each a
-//! sample count (u32) followed by the exact sums of R, G, B and then of R², G², B², each sum
+//! A pixel is its sample count (u32), the exact sums of R, G, B and then of R², G², B², each sum
 //! 24 bytes (`film::ExactSum`: a 192-bit two's complement integer in units of 2^-64, low limb
 //! first); then the rays its samples traced (u64).
 
 use crate::error::Error;
-use crate::film::{Accumulator, Buffer, ExactSum, PixelSums, DECISION_EVERY};
+use crate::film::{Accumulator, Buffer, ExactSum, PixelSums};
 use std::io::Read;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 pub const MAGIC: [u8; 8] = *b"FPSTATE\0";
 /// The format version this fastpt writes and reads; any other is refused, never guessed at.
-pub const VERSION: u32 = 2;
+pub const VERSION: u32 = 3;
 const HEADER_BYTES: usize = 56;
 const BUFFER_BYTES: usize = 4 + 6 * 24;
-const PIXEL_BYTES: usize = 2 * BUFFER_BYTES + 8;
+const PIXEL_BYTES: usize = BUFFER_BYTES + 8;
 const CHECKSUM_BYTES: usize = 8;
 
 /// What a state's samples are of: its image, its sample range and what made it.
@@ -53,12 +52,6 @@ impl Header {
     fn file_bytes(&self) -> u64 {
         HEADER_BYTES as u64 + PIXEL_BYTES as u64 * self.width as u64 * self.height as u64 + CHECKSUM_BYTES as u64
     }
-}
-
-/// Sample indices in `samples` that go to the decision buffer (those ≡ 0 mod DECISION_EVERY).
-pub fn decision_samples(samples: &Range<u32>) -> u32 {
-    let every = DECISION_EVERY as u64;
-    (samples.end as u64).div_ceil(every) as u32 - (samples.start as u64).div_ceil(every) as u32
 }
 
 /// FNV-1a, 64-bit: the state file's checksum against truncation and corruption.
@@ -126,11 +119,9 @@ pub fn write(path: &Path, header: &Header, film: &Accumulator) -> Result<(), Err
     bytes.extend_from_slice(&header.hash.to_le_bytes());
     bytes.extend_from_slice(&header.exponent.to_le_bytes());
     for p in &film.pixels {
-        for buffer in [&p.decision, &p.estimate] {
-            bytes.extend_from_slice(&buffer.count.to_le_bytes());
-            for sum in buffer.sum.iter().chain(&buffer.sum_sq) {
-                sum.0.iter().for_each(|limb| bytes.extend_from_slice(&limb.to_le_bytes()));
-            }
+        bytes.extend_from_slice(&p.samples.count.to_le_bytes());
+        for sum in p.samples.sum.iter().chain(&p.samples.sum_sq) {
+            sum.0.iter().for_each(|limb| bytes.extend_from_slice(&limb.to_le_bytes()));
         }
         bytes.extend_from_slice(&p.rays.to_le_bytes());
     }
@@ -228,7 +219,7 @@ pub fn read(path: &Path) -> Result<(Header, Accumulator), Error> {
     if checksum.0 != u64::from_le_bytes(stored.try_into().expect("8 bytes")) {
         return Err(Error::at(path, "corrupt render state: checksum mismatch"));
     }
-    let (count, decision) = (header.samples.len() as u32, decision_samples(&header.samples));
+    let count = header.samples.len() as u32;
     let mut film = Accumulator::new(header.width, header.height).with_exponent(header.exponent);
     for (i, (p, record)) in film.pixels.iter_mut().zip(body[HEADER_BYTES..].chunks_exact(PIXEL_BYTES)).enumerate() {
         let buffer = |at: usize| Buffer {
@@ -238,18 +229,14 @@ pub fn read(path: &Path) -> Result<(Header, Accumulator), Error> {
             exponent: header.exponent,
             ..Buffer::default()
         };
-        *p = PixelSums { first: header.samples.start, decision: buffer(0), estimate: buffer(BUFFER_BYTES), rays: u64_at(record, 2 * BUFFER_BYTES) };
-        if p.decision.count != decision || p.estimate.count != count - decision {
+        *p = PixelSums { first: header.samples.start, samples: buffer(0), rays: u64_at(record, BUFFER_BYTES) };
+        if p.samples.count != count {
             let (x, y) = (i % header.width as usize, i / header.width as usize);
             return Err(Error::at(
                 path,
                 format!(
-                    "corrupt render state: pixel ({x}, {y}) holds {} + {} samples, not the {decision} + {} of samples {}..{}",
-                    p.decision.count,
-                    p.estimate.count,
-                    count - decision,
-                    header.samples.start,
-                    header.samples.end
+                    "corrupt render state: pixel ({x}, {y}) holds {} samples, not the {count} of samples {}..{}",
+                    p.samples.count, header.samples.start, header.samples.end
                 ),
             ));
         }
@@ -290,10 +277,9 @@ mod tests {
         // The sums the state keeps; cubes and fourth powers (adaptive sampling's) it does not.
         for (a, b) in original.pixels.iter().zip(&read_film.pixels) {
             assert_eq!(
-                (a.first, a.rays, a.decision.count, a.decision.sum, a.decision.sum_sq),
-                (b.first, b.rays, b.decision.count, b.decision.sum, b.decision.sum_sq)
+                (a.first, a.rays, a.samples.count, a.samples.sum, a.samples.sum_sq),
+                (b.first, b.rays, b.samples.count, b.samples.sum, b.samples.sum_sq)
             );
-            assert_eq!((a.estimate.count, a.estimate.sum, a.estimate.sum_sq), (b.estimate.count, b.estimate.sum, b.estimate.sum_sq));
         }
         let good = std::fs::read(&path).unwrap();
         let damaged = dir.join("b.fpst");
@@ -309,7 +295,7 @@ mod tests {
         assert!(refusal(&flipped).contains("checksum mismatch"));
         let mut version = good.clone();
         version[8] = 1;
-        assert!(refusal(&version).contains("format version 1, but this fastpt reads version 2"));
+        assert!(refusal(&version).contains("format version 1, but this fastpt reads version 3"));
         assert!(refusal(b"P6 3 2 255").contains("not a fastpt render state"));
         // A huge size in the header is refused from the header, before anything is allocated.
         let mut huge = good.clone();
@@ -323,14 +309,7 @@ mod tests {
         let mut checksum = Fnv64::new();
         checksum.update(&miscounted);
         miscounted.extend_from_slice(&checksum.0.to_le_bytes());
-        assert!(refusal(&miscounted).contains("pixel (1, 0) holds 2 + 6 samples, not the 1 + 6 of samples 5..12"), "{}", refusal(&miscounted));
+        assert!(refusal(&miscounted).contains("pixel (1, 0) holds 8 samples, not the 7 of samples 5..12"), "{}", refusal(&miscounted));
         std::fs::remove_dir_all(&dir).unwrap();
-    }
-
-    #[test]
-    fn decision_samples_count_the_multiples_of_the_decision_period() {
-        for (a, b) in [(0, 1), (0, 16), (1, 4), (1, 5), (3, 9), (16, 33), (5, 12)] {
-            assert_eq!(decision_samples(&(a..b)), (a..b).filter(|i| i % DECISION_EVERY == 0).count() as u32, "{a}..{b}");
-        }
     }
 }

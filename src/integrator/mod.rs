@@ -6,7 +6,7 @@ pub(crate) mod wavefront;
 use crate::accel::Backend;
 use crate::adaptive::{self, Adaptive};
 use crate::camera::Camera;
-use crate::film::{Accumulator, Estimator, FeatureSums, Film, PixelSums};
+use crate::film::{Accumulator, FeatureSums, Film, PixelSums, Share};
 use crate::sampler::Sampler;
 use crate::scene::Scene;
 use rayon::prelude::*;
@@ -72,17 +72,6 @@ impl Default for RenderSettings {
     }
 }
 
-impl RenderSettings {
-    /// Which samples the image averages: adaptive images leave out the decision buffer.
-    pub fn estimator(&self) -> Estimator {
-        if self.adaptive.is_some() {
-            Estimator::EstimateBuffer
-        } else {
-            Estimator::AllSamples
-        }
-    }
-}
-
 #[derive(Clone, Copy, Debug, Default)]
 pub struct RenderStats {
     pub seconds: f64,
@@ -117,9 +106,6 @@ pub enum Progress<'a> {
 }
 
 const TILE: u32 = 16;
-/// See `relmse_optimal`.
-const POOLED_WEIGHT: f64 = 16.0;
-const ALLOCATION_RANGE: f64 = 2.0;
 /// Jobs per worker thread a pass is cut into at least (see `jobs`).
 const JOBS_PER_THREAD: u64 = 16;
 /// Paths in flight per tile pass: large enough for full packets, small enough for cache.
@@ -147,7 +133,7 @@ pub fn render(
 ) -> Result<(Film, RenderStats), crate::error::Error> {
     let film = Accumulator::with_features(camera.width, camera.height, settings.features).with_exponent(scene.lights.sum_exponent());
     let (film, stats) = render_observed(scene, camera, backend, settings, film, progress, &mut |_, _| ControlFlow::Continue(()))?;
-    Ok((film.film(settings.estimator()), stats))
+    Ok((film.film(), stats))
 }
 
 /// Adds samples to `film` (new, or from an earlier render of the same scene and settings) in
@@ -173,12 +159,10 @@ pub fn render_observed(
     let waves: Vec<Mutex<Wavefront>> =
         (0..pool.current_num_threads()).map(|_| Mutex::new(Wavefront::new(scene, camera, backend, settings))).collect();
     assert_eq!((film.width, film.height), (w, h), "the film must have the camera's size");
-    let started = film.pixels.iter().any(|p| p.count() > 0);
-    let mut check = settings.adaptive.as_ref().filter(|_| started).map(|adaptive| adaptive::check(&film, adaptive, settings.spp));
+    assert!(settings.adaptive.is_none() || film.pixels.iter().all(|p| p.count() == 0), "adaptive renders start afresh");
     let mut stats = RenderStats::default();
-    // Seconds per pixel sample, measured on the last pass.
-    let mut sample_seconds = None;
-    while let Some(counts) = next_pass(settings, &film, check.as_ref(), start.elapsed().as_secs_f64(), sample_seconds) {
+    let mut rate = None;
+    while let Some(Pass { counts, shares, converged }) = next_pass(settings, &mut film, start.elapsed().as_secs_f64(), rate) {
         let pass_start = Instant::now();
         let rays = AtomicU64::new(0);
         let non_finite = AtomicU64::new(0);
@@ -208,17 +192,21 @@ pub fn render_observed(
                 .collect()
         });
         for (index, sums, features) in results.into_iter().flatten() {
-            film.pixels[index as usize] = sums;
+            let index = index as usize;
+            if let (Some(weights), Some(shares)) = (film.weights.as_mut(), &shares) {
+                weights[index].add_pass(shares[index], counts[index], sums.samples.sum_since(&film.pixels[index].samples));
+            }
+            film.pixels[index] = sums;
             if let (Some(all), Some(f)) = (film.features.as_mut(), features) {
-                all[index as usize] = f;
+                all[index] = f;
             }
         }
-        sample_seconds = Some(pass_start.elapsed().as_secs_f64() / pass_samples.max(1) as f64);
+        let (seconds, pass_rays) = (pass_start.elapsed().as_secs_f64(), rays.into_inner());
+        rate = Some(Rate { sample: seconds / pass_samples.max(1) as f64, ray: seconds / pass_rays.max(1) as f64 });
         stats.samples += pass_samples;
-        stats.rays += rays.into_inner();
+        stats.rays += pass_rays;
         stats.non_finite += non_finite.into_inner();
         stats.passes += 1;
-        check = settings.adaptive.as_ref().map(|adaptive| adaptive::check(&film, adaptive, settings.spp));
         let (spp_min, spp_max) = film.pixels.iter().fold((u32::MAX, 0), |(lo, hi), p| (lo.min(p.count()), hi.max(p.count())));
         let report = PassReport {
             pass: stats.passes,
@@ -226,8 +214,8 @@ pub fn render_observed(
             spp_min,
             spp_max,
             pixels: film.pixels.len(),
-            converged: check.as_ref().map_or(0, |c| c.converged),
-            active: check.as_ref().map_or(film.pixels.len(), |c| c.active.iter().filter(|&&a| a).count()),
+            converged: converged + film.weights.as_ref().map_or(0, |w| (0..w.len()).filter(|&i| counts[i] > 0 && w[i].done()).count()),
+            active: counts.iter().filter(|&&c| c > 0).count(),
         };
         progress(Progress::Pass(&report));
         if observe(&report, &film).is_break() {
@@ -266,147 +254,71 @@ fn jobs(tiles: &[(u32, u32)], w: u32, h: u32, counts: &[u32], most: u64) -> Vec<
     jobs
 }
 
-/// Samples each pixel takes in the next pass (0: none), or `None` when the render is done.
-/// * Without a target every pixel takes the same number, doubling the samples so far (1, 1,
-///   2, 4, …: early images come quickly) up to `--spp`.
-/// * With a target, pixels double up to `min_spp`; after that each active pixel takes what its
-///   estimated error says it needs to meet the target, `n·((e/E)² − 1)`, but at least a quarter
-///   and at most all of its `n` samples so far (a noisy estimate neither stalls the pixel nor
-///   sends it far past its need), and never past `--spp`.
-/// * A time budget sizes each pass to what the measured rate fits into the time left (and at
-///   most `MAX_PASS_FRACTION` of the budget); it ends the render when not one more sample
-///   fits. Without a target every pixel's share shrinks alike. With one, the pass's samples go
-///   to the active pixels as `relmse_optimal` says. The first pass always runs, so every
-///   pixel has at least one sample.
-fn next_pass(
-    settings: &RenderSettings,
-    film: &Accumulator,
-    check: Option<&adaptive::Check>,
-    elapsed: f64,
-    sample_seconds: Option<f64>,
-) -> Option<Vec<u32>> {
-    let budget = match (settings.time, sample_seconds) {
-        (Some(time), Some(seconds)) => Some((time - elapsed).min(time * MAX_PASS_FRACTION) / seconds),
-        _ => None,
-    };
-    let doubling = |n: u32, min_spp: u32| n.max(1).min(min_spp - n);
-    let mut counts: Vec<u32> = match (&settings.adaptive, check) {
-        (Some(adaptive), Some(check)) if budget.is_some() && film.pixels.iter().all(|p| p.count() >= adaptive.min_spp) => {
-            return Some(relmse_optimal(film, check, adaptive, settings.spp, budget?)).filter(|c| c.iter().any(|&c| c > 0));
-        }
-        (Some(adaptive), Some(check)) => film
-            .pixels
-            .iter()
-            .zip(check.active.iter().zip(&check.errors))
-            .map(|(p, (&active, &error))| {
-                let n = p.count();
-                let wanted = if !active {
-                    0
-                } else if n < adaptive.min_spp {
-                    doubling(n, adaptive.min_spp)
-                } else {
-                    let need = n as f64 * ((error / adaptive.target_error as f64).powi(2) - 1.0);
-                    need.clamp((n / 4).max(1) as f64, n as f64) as u32
-                };
-                wanted.min(settings.spp.saturating_sub(n))
-            })
-            .collect(),
-        // Before the first check, and without a target, every pixel has the same count.
-        _ => {
-            let n = film.pixels[0].count();
-            let wanted = match &settings.adaptive {
-                Some(adaptive) => doubling(n, adaptive.min_spp),
-                None => n.max(1),
-            };
-            vec![wanted.min(settings.spp.saturating_sub(n)); film.pixels.len()]
-        }
-    };
-    if let (Some(limit), Some(seconds), None) = (settings.pass_seconds, sample_seconds, &settings.adaptive) {
-        // At least one sample per pixel, so the render always gets on.
-        let fits = ((limit / seconds / film.pixels.len() as f64) as u32).max(1);
-        counts.iter_mut().for_each(|c| *c = (*c).min(fits));
-    }
-    let work: u64 = counts.iter().map(|&c| c as u64).sum();
-    if work == 0 {
-        return None;
-    }
-    if let Some(budget) = budget {
-        let scale = budget / work as f64;
-        if scale < 1.0 {
-            counts.iter_mut().for_each(|c| *c = (*c as f64 * scale) as u32);
-            if counts.iter().all(|&c| c == 0) {
-                return None;
-            }
-        }
-    }
-    Some(counts)
+/// The next pass: the samples each pixel takes (0: none) and, in adaptive renders once their
+/// pilot is weighted, the share of each pixel's remaining weight the pass carries (`adaptive`).
+struct Pass {
+    counts: Vec<u32>,
+    shares: Option<Vec<Share>>,
+    /// Pixels already done (adaptive renders).
+    converged: usize,
 }
 
-/// Shares `budget` samples among the active pixels so as to lower the image's relMSE the
-/// most for the time they take. A pixel whose samples have relative standard deviation `r`
-/// and cost `c` each (its rays per sample) adds `r²/n` to the relMSE and `c·n` to the time;
-/// for a fixed time the sum is least with `n ∝ r/√c` (Lagrange; Neyman allocation with
-/// costs), against `n ∝ r²` for an equal error everywhere, which is only as good as uniform
-/// sampling. So each pixel is filled up towards `α·r/√c`, with `α` the largest that `budget`
-/// pays for: pixels already past their share wait. A pixel takes at most its `n` samples so
-/// far and never goes past `--spp`.
-///
-/// `r` is an estimate, and heavy-tailed pixels make it a poor one (a caustic's decision
-/// buffer either has not met its rare bright paths yet, or is dominated by one), so:
-/// * the variance behind it is the pixel's own decision-buffer variance shrunk towards the
-///   3×3-pooled one, with the pooled estimate counting as `POOLED_WEIGHT` samples (pooled
-///   alone smears an edge's variance onto its flat neighbours; own alone starves caustics);
-/// * `r/√c` is clamped to within `ALLOCATION_RANGE` times its image mean, so a wrong estimate
-///   costs a pixel at most that factor of the error uniform sampling would give it.
-///
-/// Measured on `cornell-glass` at equal time, the clamp brought this allocation's relMSE from
-/// 1.6× to 1.15× uniform sampling's with a thinner decision buffer, and 1.39× with the
-/// quarter it has (see docs/TRADEOFF.md).
-fn relmse_optimal(film: &Accumulator, check: &adaptive::Check, adaptive: &Adaptive, spp: u32, budget: f64) -> Vec<u32> {
-    let deviations: Vec<f64> = film
-        .pixels
-        .iter()
-        .zip(&check.variances)
-        .map(|(p, &pooled)| {
-            let nd = p.decision.count as f64;
-            let variance = (p.decision.variance() * nd + pooled * POOLED_WEIGHT) / (nd + POOLED_WEIGHT);
-            let r = adaptive::pixel_error(p, variance, adaptive.error_floor) * (p.estimate.count as f64).sqrt();
-            r / (p.rays as f64 / p.count() as f64).sqrt()
-        })
-        .collect();
-    let active: Vec<f64> = deviations.iter().zip(&check.active).filter(|&(r, &a)| a && r.is_finite()).map(|(&r, _)| r).collect();
-    let mean = active.iter().sum::<f64>() / active.len().max(1) as f64;
-    let deviations: Vec<f64> = deviations.iter().map(|r| r.clamp(mean / ALLOCATION_RANGE, mean * ALLOCATION_RANGE)).collect();
-    let shares = |alpha: f64| -> Vec<u32> {
-        film.pixels
-            .iter()
-            .zip(check.active.iter().zip(&deviations))
-            .map(|(p, (&active, &r))| {
-                let n = p.count();
-                let most = n.min(spp.saturating_sub(n)) as f64;
-                if active {
-                    (alpha * r - n as f64).clamp(0.0, most) as u32
-                } else {
-                    0
-                }
-            })
-            .collect()
+/// Seconds per sample and per ray, measured on the last pass.
+#[derive(Clone, Copy, Debug)]
+struct Rate {
+    sample: f64,
+    ray: f64,
+}
+
+/// The next pass, or `None` when the render is done.
+/// * Without a target every pixel takes the same number, doubling the samples so far (1, 1,
+///   2, 4, …: early images come quickly) up to `--spp`.
+/// * With a target, pixels double up to `min_spp` (the pilot); then `adaptive::weigh_pilot`
+///   weights it and `adaptive::plan` says what each pixel takes.
+/// * A time budget sizes each pass to what the measured rate fits into the time left (and at
+///   most `MAX_PASS_FRACTION` of the budget); it ends the render when not one more sample
+///   fits. Without a target every pixel's share shrinks alike. With one, `adaptive::plan`
+///   shares it out, and once the time left is at most twice a pass, it all goes to one pass,
+///   every unfinished pixel's last. The first pass always runs, so every pixel has at least
+///   one sample.
+fn next_pass(settings: &RenderSettings, film: &mut Accumulator, elapsed: f64, rate: Option<Rate>) -> Option<Pass> {
+    let left = settings.time.map(|time| (time - elapsed, time * MAX_PASS_FRACTION));
+    let budget = match (left, rate) {
+        (Some((left, most)), Some(rate)) => Some(left.min(most) / rate.sample),
+        _ => None,
     };
-    let total = |c: &[u32]| c.iter().map(|&c| c as f64).sum::<f64>();
-    let (mut lo, mut hi) = (0.0, 1.0);
-    while total(&shares(hi)) < budget && hi < 1e30 {
-        lo = hi;
-        hi *= 2.0;
-    }
-    for _ in 0..64 {
-        let mid = 0.5 * (lo + hi);
-        if total(&shares(mid)) <= budget {
-            lo = mid
-        } else {
-            hi = mid
+    if let Some(adaptive) = &settings.adaptive {
+        if film.pixels.iter().all(|p| p.count() >= adaptive.min_spp) {
+            // In rays: adaptive passes favour some pixels, whose paths are longer or shorter.
+            let budget = match (left, rate) {
+                (Some((left, most)), Some(rate)) => {
+                    let total = left.max(0.0) / rate.ray;
+                    Some(adaptive::Budget { pass: if left <= 2.0 * most { total } else { most / rate.ray }, total })
+                }
+                _ => None,
+            };
+            if film.weights.is_none() {
+                adaptive::weigh_pilot(film, adaptive, settings.spp, budget);
+            }
+            let plan = adaptive::plan(film, adaptive, settings.spp, budget)?;
+            return Some(Pass { counts: plan.counts, shares: Some(plan.shares), converged: plan.converged });
         }
     }
-    shares(lo)
+    // Before the pilot is complete, and without a target, every pixel has the same count.
+    let n = film.pixels[0].count();
+    let wanted = match &settings.adaptive {
+        Some(adaptive) => n.max(1).min(adaptive.min_spp - n),
+        None => n.max(1),
+    };
+    let mut count = wanted.min(settings.spp.saturating_sub(n));
+    if let (Some(limit), Some(rate), None) = (settings.pass_seconds, rate, &settings.adaptive) {
+        // At least one sample per pixel, so the render always gets on.
+        count = count.min(((limit / rate.sample / film.pixels.len() as f64) as u32).max(1));
+    }
+    if let Some(budget) = budget {
+        count = count.min((budget / film.pixels.len() as f64) as u32);
+    }
+    (count > 0).then(|| Pass { counts: vec![count; film.pixels.len()], shares: None, converged: 0 })
 }
 
 struct TileResult {
@@ -510,54 +422,7 @@ mod tests {
     /// A tile's per-pixel sums, as bits.
     fn bits(sums: &[PixelSums]) -> Vec<u64> {
         let b = |m: crate::film::Moments| [m.sum.to_array(), m.sum_sq.to_array()].concat().into_iter().map(f64::to_bits);
-        sums.iter().flat_map(|s| b(s.decision.moments()).chain(b(s.estimate.moments()))).collect()
-    }
-
-    /// A pixel of `n` samples whose decision buffer alternates `mean ± spread` (per-sample
-    /// variance `spread²·d/(d−1)` over `d` decision samples) and whose samples each traced `rays`.
-    fn pixel(n: u32, mean: f32, spread: f32, rays: u32) -> PixelSums {
-        let mut p = PixelSums::default();
-        for i in 0..n {
-            let sign = if (i / crate::film::DECISION_EVERY).is_multiple_of(2) { 1.0 } else { -1.0 };
-            p.add(glam::Vec3A::splat(mean + sign * spread), rays);
-        }
-        p
-    }
-
-    #[test]
-    fn a_time_budget_goes_to_pixels_in_proportion_to_deviation_over_root_cost() {
-        let adaptive = Adaptive { target_error: 1e-6, error_floor: 0.1, min_spp: 8 };
-        // Relative deviations 1 : 2 : 2 (costs 1, 1, 4: r/√c 1 : 2 : 1) and one 10×, clamped
-        // to twice the mean.
-        let mut film = Accumulator::new(4, 1);
-        film.pixels = vec![pixel(64, 1.0, 1.0, 1), pixel(64, 1.0, 2.0, 1), pixel(64, 1.0, 2.0, 4), pixel(64, 1.0, 10.0, 1)];
-        let check = adaptive::Check {
-            errors: vec![0.0; 4],
-            // Pooled variances equal to the pixels' own, so the shrinkage changes nothing.
-            variances: film.pixels.iter().map(|p| p.decision.variance()).collect(),
-            active: vec![true; 4],
-            converged: 0,
-        };
-        let deviation = |p: &PixelSums| p.decision.variance().x.sqrt() / (1.0f64 + 0.01).sqrt() / (p.rays as f64 / p.count() as f64).sqrt();
-        let d: Vec<f64> = film.pixels.iter().map(deviation).collect();
-        let mean = d.iter().sum::<f64>() / 4.0;
-        let expected: Vec<f64> = d.iter().map(|r| r.clamp(mean / ALLOCATION_RANGE, mean * ALLOCATION_RANGE)).collect();
-        let shares = relmse_optimal(&film, &check, &adaptive, 1 << 20, 100.0);
-        let total: u32 = shares.iter().sum();
-        assert!((97..=100).contains(&total), "{total} of 100 samples shared: {shares:?}");
-        // The clamped r/√c are 1.75, 2, 1.75 and 7 (×d[0]): the fourth pixel would take far
-        // more than its 64 and is held there; the rest fill up towards α·r/√c.
-        assert_eq!(shares[3], 64, "{shares:?}");
-        assert!(shares[0].abs_diff(shares[2]) <= 1, "equal r/√c, equal shares: {shares:?}");
-        let ratio = (64 + shares[1]) as f64 / (64 + shares[0]) as f64;
-        assert!((ratio - expected[1] / expected[0]).abs() < 0.02, "totals {ratio:.3} apart, expected {:.3}: {shares:?}", expected[1] / expected[0]);
-        // A pixel takes at most as many samples as it has, never goes past --spp, and waits
-        // when inactive.
-        let rich = relmse_optimal(&film, &check, &adaptive, 1 << 20, 1e9);
-        assert_eq!(rich, vec![64; 4]);
-        assert_eq!(relmse_optimal(&film, &check, &adaptive, 80, 1e9), vec![16; 4]);
-        let check = adaptive::Check { active: vec![true, false, true, true], ..check };
-        assert_eq!(relmse_optimal(&film, &check, &adaptive, 1 << 20, 1e9)[1], 0);
+        sums.iter().flat_map(|s| b(s.samples.moments())).collect()
     }
 
     #[test]
