@@ -108,21 +108,22 @@ fn trusted_count(variance: DVec3, fourth: DVec3) -> f64 {
 
 /// The pixels' estimates from their own samples and their neighbourhoods'.
 fn own_estimates(film: &Accumulator, floor: f32) -> Estimates {
-    let moments: Vec<Moments> = film.pixels.iter().map(|p| p.samples.moments()).collect();
+    use rayon::prelude::*;
+    let moments: Vec<Moments> = film.pixels.par_iter().map(|p| p.samples.moments()).collect();
     let variance = pooled_variance(film.width, film.height, &moments);
-    let fourth = pooled(film.width, film.height, &moments.iter().map(Moments::fourth_central_moment).collect::<Vec<_>>());
-    let relative: Vec<f64> = moments.iter().zip(&variance).map(|(m, &v)| relative_variance(m.mean(), v, floor)).collect();
+    let fourth = pooled(film.width, film.height, &moments.par_iter().map(Moments::fourth_central_moment).collect::<Vec<_>>());
+    let relative: Vec<f64> = moments.par_iter().zip(&variance).map(|(m, &v)| relative_variance(m.mean(), v, floor)).collect();
     let deviation = film
         .pixels
-        .iter()
-        .zip(moments.iter().zip(&variance))
+        .par_iter()
+        .zip(moments.par_iter().zip(&variance))
         .map(|(p, (m, &pooled))| {
             let n = m.count as f64;
             let shrunk = (m.variance() * n + pooled * POOLED_WEIGHT) / (n + POOLED_WEIGHT);
             (relative_variance(m.mean(), shrunk, floor) / (p.rays as f64 / n)).sqrt()
         })
         .collect();
-    Estimates { relative_variance: relative, trusted: variance.iter().zip(&fourth).map(|(&v, &f)| trusted_count(v, f)).collect(), deviation }
+    Estimates { relative_variance: relative, trusted: variance.par_iter().zip(&fourth).map(|(&v, &f)| trusted_count(v, f)).collect(), deviation }
 }
 
 /// The pixels' estimates from their 8 neighbours alone (none for a one-pixel image).
@@ -218,9 +219,9 @@ pub fn plan(film: &Accumulator, settings: &Adaptive, spp: u32, budget: Option<Bu
             let extra = relmse_optimal(film, &estimates.deviation, &open, spp, budget.total, false, None);
             let planned: Vec<u32> = needs.iter().zip(&extra).map(|(&m, &e)| m.min(e.max(1))).collect();
             if budget.is_last() {
-                // Every open pixel's last pass: what the budget gives it, but at least as many
-                // samples as keep its samples' weights even (`R·n/W`) and one, so that no weight
-                // is left unspent.
+                // Every open pixel's last pass: what the budget gives it, but at least one
+                // sample, so that no weight is left unspent, and as many as keep its samples'
+                // weights even (`R·n/W`) where the budget pays for that.
                 let least: Vec<u32> = (0..w * h)
                     .map(|i| {
                         let (n, wt) = (film.pixels[i].count(), &weights[i]);
@@ -233,7 +234,7 @@ pub fn plan(film: &Accumulator, settings: &Adaptive, spp: u32, budget: Option<Bu
                     })
                     .collect();
                 let counts = relmse_optimal(film, &estimates.deviation, &open, spp, budget.total, false, Some(&least));
-                let counts: Vec<u32> = counts.iter().zip(&needs).zip(&least).map(|((&c, &m), &l)| c.min(m).max(l)).collect();
+                let counts: Vec<u32> = counts.iter().zip(&needs).map(|(&c, &m)| c.min(m)).collect();
                 if counts.iter().all(|&c| c == 0) {
                     return None;
                 }
@@ -284,41 +285,53 @@ pub fn plan(film: &Accumulator, settings: &Adaptive, spp: u32, budget: Option<Bu
 /// `ALLOCATION_RANGE` times its mean over the open pixels, so a wrong estimate costs a pixel at
 /// most that factor of the error uniform sampling would give it.
 fn relmse_optimal(film: &Accumulator, deviation: &[f64], open: &[bool], spp: u32, budget: f64, doubling: bool, least: Option<&[u32]>) -> Vec<u32> {
+    use rayon::prelude::*;
     let finite: Vec<f64> = deviation.iter().zip(open).filter(|&(r, &o)| o && r.is_finite()).map(|(&r, _)| r).collect();
     let mean = finite.iter().sum::<f64>() / finite.len().max(1) as f64;
-    let deviation: Vec<f64> = deviation
-        .iter()
-        .map(|r| if r.is_finite() { r.clamp(mean / ALLOCATION_RANGE, mean * ALLOCATION_RANGE) } else { mean * ALLOCATION_RANGE })
+    // Per open pixel: index, clamped r/√c, samples so far, most and least it may take, cost.
+    let pixels: Vec<(usize, f64, f64, f64, f64, f64)> = (0..film.pixels.len())
+        .filter(|&i| open[i])
+        .map(|i| {
+            let (p, r) = (&film.pixels[i], deviation[i]);
+            let r = if r.is_finite() { r.clamp(mean / ALLOCATION_RANGE, mean * ALLOCATION_RANGE) } else { mean * ALLOCATION_RANGE };
+            let n = p.count();
+            let most = if doubling { n.min(spp - n) } else { spp - n };
+            (i, r, n as f64, most as f64, least.map_or(0, |l| l[i]) as f64, p.rays as f64 / n.max(1) as f64)
+        })
         .collect();
-    let shares = |alpha: f64| -> Vec<u32> {
-        (0..film.pixels.len())
-            .map(|i| {
-                let n = film.pixels[i].count();
-                let most = if doubling { n.min(spp - n) } else { spp - n } as f64;
-                if open[i] {
-                    ((alpha * deviation[i] - n as f64).clamp(0.0, most) as u32).max(least.map_or(0, |l| l[i]))
-                } else {
-                    0
-                }
-            })
-            .collect()
-    };
-    let costs: Vec<f64> = film.pixels.iter().map(|p| p.rays as f64 / p.count().max(1) as f64).collect();
-    let total = |c: &[u32]| c.iter().zip(&costs).map(|(&c, &cost)| c as f64 * cost).sum::<f64>();
-    let (mut lo, mut hi) = (0.0, 1.0);
-    while total(&shares(hi)) < budget && hi < 1e30 {
+    // Least counts the budget cannot pay for shrink alike, to one sample at least.
+    let forced = pixels.iter().map(|p| p.4 * p.5).sum::<f64>();
+    let scale = if forced > budget { budget / forced } else { 1.0 };
+    let pixels: Vec<_> =
+        pixels.into_iter().map(|(i, r, n, most, least, cost)| (i, r, n, most, (least * scale).floor().max(least.min(1.0)), cost)).collect();
+    let share = |alpha: f64, &(_, r, n, most, least, _): &(usize, f64, f64, f64, f64, f64)| (alpha * r - n).clamp(0.0, most).floor().max(least);
+    // Runs once per bisection step over every pixel: in parallel, allocating nothing.
+    let cost = |alpha: f64| pixels.par_iter().map(|p| share(alpha, p) * p.5).sum::<f64>();
+    // Bracket α from the guess that every pixel takes α·r/√c in all, then halve the bracket
+    // until it is within 10^-4 of α: finer changes a share by less than a sample.
+    let (spent, weighed) = pixels.iter().fold((0.0, 0.0), |(s, w), p| (s + p.2 * p.5, w + p.1 * p.5));
+    let guess = if weighed > 0.0 { (spent + budget) / weighed } else { 1.0 };
+    let (mut lo, mut hi) = (0.0, guess.max(f64::MIN_POSITIVE));
+    if cost(0.0) >= budget {
+        hi = 0.0;
+    }
+    while cost(hi) < budget && hi < 1e30 {
         lo = hi;
         hi *= 2.0;
     }
-    for _ in 0..64 {
+    while hi - lo > 1e-4 * hi {
         let mid = 0.5 * (lo + hi);
-        if total(&shares(mid)) <= budget {
+        if cost(mid) <= budget {
             lo = mid
         } else {
             hi = mid
         }
     }
-    shares(lo)
+    let mut shares = vec![0; film.pixels.len()];
+    for p in &pixels {
+        shares[p.0] = share(lo, p) as u32;
+    }
+    shares
 }
 
 #[cfg(test)]

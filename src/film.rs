@@ -423,8 +423,10 @@ pub fn neighbourhood(i: usize, w: usize, h: usize) -> impl Iterator<Item = usize
 
 /// Each pixel's `values` averaged over its 3×3 neighbourhood inside the image.
 pub fn pooled(width: u32, height: u32, own: &[DVec3]) -> Vec<DVec3> {
+    use rayon::prelude::*;
     let (w, h) = (width as usize, height as usize);
     (0..w * h)
+        .into_par_iter()
         .map(|i| {
             let (sum, count) = neighbourhood(i, w, h).fold((DVec3::ZERO, 0.0), |(s, n), j| (s + own[j], n + 1.0));
             sum / count

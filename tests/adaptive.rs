@@ -104,17 +104,18 @@ fn target_error_is_calibrated_and_unbiased_with_caustics() {
 fn stopping_early_does_not_bias_the_image() {
     // A loose target and few samples before the first check make the stopping decisions
     // noisy, which is where a pixel's own samples deciding its count would bias it most.
-    // Four seeds averaged double the test's power: a render that decided from the samples it
-    // averaged measured red, green and blue means 5.5, 3.4 and 3.4 standard errors high.
-    // Calibration is not asked of so few samples.
+    // Four seeds averaged double the test's power: the plain mean of the same samples in
+    // place of the pass-weighted one measured red, green and blue means 4.5, 4.3 and 4.4
+    // standard errors high (at target 0.3, where fewer pixels take more than the pilot,
+    // only 2.0, 2.1 and 2.3). Calibration is not asked of so few samples.
     let seeds: Vec<Film> =
-        (0..4).map(|seed| adaptive("cornell-box/cornell-box.obj", 128, "0.3", &["--min-spp", "8", "--seed", &seed.to_string()])).collect();
+        (0..4).map(|seed| adaptive("cornell-box/cornell-box.obj", 128, "0.2", &["--min-spp", "8", "--seed", &seed.to_string()])).collect();
     let mut film = seeds[0].clone();
     for i in 0..film.mean.len() {
         film.mean[i] = seeds.iter().map(|f| f.mean[i]).sum::<Vec3A>() / 4.0;
         film.variance_of_mean[i] = seeds.iter().map(|f| f.variance_of_mean[i]).sum::<glam::DVec3>() / 16.0;
     }
     let result = check(&film, &reference("cornell-box-128.exr"), false);
-    eprintln!("cornell-box, target 0.3, 4 seeds: {result:?}");
+    eprintln!("cornell-box, target 0.2, 4 seeds: {result:?}");
     result.unwrap();
 }
