@@ -82,6 +82,7 @@ impl ImageTexture {
             }
             e => Error::at(path, format!("cannot read texture: {e}")),
         };
+        crate::scene::check_regular_file(path).map_err(|e| Error::at(path, format!("cannot read texture: {e}")))?;
         let mut reader = image::ImageReader::open(path).map_err(|e| cannot_read(e.into()))?;
         // The decoder checks the header's size against the limit before allocating, so a
         // header claiming 10⁶×10⁶ pixels costs nothing.

@@ -345,3 +345,26 @@ fn backend_embree_without_the_embree_feature_is_refused() {
     let s = scene.to_str().unwrap();
     assert_rejected(&["bench", s, "--backend", "embree", "--rays", "64", "--rounds", "1", "-q"], &out, &["--backend embree", "`embree` feature"]);
 }
+
+#[test]
+fn devices_and_pipes_are_refused_before_reading() {
+    // /dev/zero never ends (read whole, it would fill memory) and a pipe's open blocks until
+    // a writer comes: inputs must be regular files, checked before they are opened.
+    let dir = temp_dir("devices");
+    let out = dir.join("out.png");
+    let zero = Path::new("/dev/zero");
+    let fifo = dir.join("fifo.obj");
+    assert!(std::process::Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+    let obj = dir.join("zero.obj");
+    std::os::unix::fs::symlink(zero, &obj).unwrap();
+    assert_render_rejected(&obj, &out, &[], &["zero.obj", "cannot read OBJ: not a regular file"]);
+    assert_render_rejected(&fifo, &out, &[], &["fifo.obj", "cannot read OBJ: not a regular file"]);
+    let toml = dir.join("zero.toml");
+    std::os::unix::fs::symlink(zero, &toml).unwrap();
+    assert_render_rejected(&toml, &out, &[], &["zero.toml", "cannot read scene file: not a regular file"]);
+    let scene = write_scene(&dir, &format!("mtllib /dev/zero\n{TRIANGLE}"), None);
+    assert_render_rejected(&scene, &out, &[], &["/dev/zero", "cannot read MTL", "not a regular file"]);
+    let obj = format!("mtllib s.mtl\nusemtl a\n{V3}vt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n");
+    let scene = write_scene(&dir, &obj, Some("newmtl a\nmap_Kd /dev/zero\n"));
+    assert_render_rejected(&scene, &out, &[], &["/dev/zero", "cannot read texture: not a regular file"]);
+}

@@ -141,7 +141,7 @@ fn all_finite(vectors: &[[f32; 3]]) -> bool {
 
 impl SceneFile {
     pub fn read(path: &Path) -> Result<SceneFile, Error> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::at(path, format!("cannot read scene file: {e}")))?;
+        let text = super::read_text(path).map_err(|e| Error::at(path, format!("cannot read scene file: {e}")))?;
         let file: SceneFile = toml::from_str(&text).map_err(|e| {
             let what = e.message().to_string();
             let mut line = e.span().map(|s| text[..s.start].lines().count().max(1));

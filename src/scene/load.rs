@@ -56,7 +56,7 @@ pub fn load(path: &Path) -> Result<SceneDesc, Error> {
 }
 
 fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>) -> Result<SceneDesc, Error> {
-    let text = std::fs::read_to_string(obj_path).map_err(|e| Error::at(obj_path, format!("cannot read OBJ: {e}")))?;
+    let text = super::read_text(obj_path).map_err(|e| Error::at(obj_path, format!("cannot read OBJ: {e}")))?;
     let dir = obj_path.parent().unwrap_or(Path::new("")).to_path_buf();
     let mut sources: Vec<PathBuf> = file_path.iter().cloned().chain([obj_path.to_path_buf()]).collect();
     // The check and tobj's parse each read the whole text, so they run side by side (on the
@@ -141,7 +141,7 @@ fn parse_obj(obj_path: &Path, text: &str, dir: &Path) -> Result<Parsed, Error> {
         tobj::load_obj_buf(&mut text.as_bytes(), &options, |name| {
             let mtl_path = dir.join(name);
             mtl_paths.borrow_mut().push(mtl_path.clone());
-            let result = std::fs::read_to_string(&mtl_path)
+            let result = super::read_text(&mtl_path)
                 .map_err(|e| Error::at(&mtl_path, format!("cannot read MTL (named by {}): {e}", obj_path.display())))
                 .and_then(|t| mtl::parse(&mtl_path, &t));
             match result {

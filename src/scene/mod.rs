@@ -8,6 +8,22 @@ mod mtl;
 pub use file::{default_cone_delta, CameraFile, DirLight, PointLight, RenderFile, SceneFile, SpotLight};
 pub use load::{load, MaterialDesc, SceneDesc};
 
+/// Fails unless `path` is a regular file (or a link to one): a device such as `/dev/zero` or
+/// a pipe has no end, and reading it whole would never finish.
+pub(crate) fn check_regular_file(path: &std::path::Path) -> Result<(), String> {
+    match std::fs::metadata(path) {
+        Ok(m) if !m.is_file() => Err("not a regular file".into()),
+        Ok(_) => Ok(()),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
+/// The text of the scene input at `path`, a regular file (`check_regular_file`).
+pub(crate) fn read_text(path: &std::path::Path) -> Result<String, String> {
+    check_regular_file(path)?;
+    std::fs::read_to_string(path).map_err(|e| e.to_string())
+}
+
 use crate::accel::{Hit, Mesh};
 use crate::geometry::ErrPoint;
 use crate::light::{Light, LightCollection, LightSelect};
