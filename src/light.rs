@@ -6,7 +6,6 @@
 use crate::geometry::ErrPoint;
 use crate::sampling::{square_to_triangle, square_to_uniform_sphere, Distribution1D, Pdf, UNIFORM_SPHERE_PDF};
 use glam::Vec3A;
-use std::f32::consts::PI;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -75,7 +74,14 @@ impl LightCollection {
         let lights: Vec<Light> = lights.into_iter().filter(|l| power(l, scene_radius) > 0.0).collect();
         let weights: Vec<f32> = match select {
             LightSelect::Uniform => vec![1.0; lights.len()],
-            LightSelect::Power => lights.iter().map(|l| power(l, scene_radius)).collect(),
+            LightSelect::Power => {
+                // Relative to the most powerful light, so that f32 holds them (an area of 10¹²
+                // emitting 10³⁰ has a power past f32's range); every light keeps a positive
+                // weight, since a light that could never be sampled would bias the image.
+                let powers: Vec<f64> = lights.iter().map(|l| power(l, scene_radius)).collect();
+                let most = powers.iter().copied().fold(0.0, f64::max);
+                powers.iter().map(|&p| ((p / most) as f32).max(f32::MIN_POSITIVE)).collect()
+            }
         };
         let selection = match (lights.len(), Distribution1D::new(&weights)) {
             (1, _) | (_, None) => Selection::Single,
@@ -281,18 +287,46 @@ fn typical_radiance(light: &Light, scene_radius: f32) -> f32 {
     }
 }
 
-/// Total emitted power (channel mean), for power-proportional selection.
-fn power(light: &Light, scene_radius: f32) -> f32 {
+/// Total emitted power (channel mean), for power-proportional selection; in f64, where
+/// products of extreme areas and radiances stay finite.
+fn power(light: &Light, scene_radius: f32) -> f64 {
+    let pi = std::f64::consts::PI;
+    let m = |v: Vec3A| mean(v) as f64;
+    let r2 = scene_radius as f64 * scene_radius as f64;
     match light {
-        Light::Triangle { area, radiance, .. } => PI * area * mean(*radiance),
-        Light::Point { intensity, .. } => 4.0 * PI * mean(*intensity),
+        Light::Triangle { area, radiance, .. } => pi * *area as f64 * m(*radiance),
+        Light::Point { intensity, .. } => 4.0 * pi * m(*intensity),
         // ∫ smoothstep over [cos_cutoff, cos_falloff_start] in cos θ is half its width.
         Light::Spot { intensity, cos_falloff_start, cos_cutoff, .. } => {
-            2.0 * PI * ((1.0 - cos_falloff_start) + 0.5 * (cos_falloff_start - cos_cutoff)) * mean(*intensity)
+            let (start, cutoff) = (*cos_falloff_start as f64, *cos_cutoff as f64);
+            2.0 * pi * ((1.0 - start) + 0.5 * (start - cutoff)) * m(*intensity)
         }
         // Through the scene's bounding disk.
-        Light::Directional { irradiance, .. } => PI * scene_radius * scene_radius * mean(*irradiance),
+        Light::Directional { irradiance, .. } => pi * r2 * m(*irradiance),
         // pbrt-v4: radiance through the scene's bounding disk from every direction.
-        Light::Environment { radiance } => 4.0 * PI * PI * scene_radius * scene_radius * mean(*radiance),
+        Light::Environment { radiance } => 4.0 * pi * pi * r2 * m(*radiance),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn selection_by_power_holds_powers_past_f32_range() {
+        // A triangle of area 10¹² emitting 10³⁰ (power π·10⁴², past f32's 3.4·10³⁸) beside
+        // a point light of power 4π·10³⁸, also past it: the pmf is 2500 : 1.
+        let tri = Light::Triangle { tri: 0, p: [Vec3A::ZERO, Vec3A::X, Vec3A::Y], n: Vec3A::Z, area: 1e12, radiance: Vec3A::splat(1e30) };
+        let point = Light::Point { position: Vec3A::ZERO, intensity: Vec3A::splat(1e38) };
+        let lights = LightCollection::new(vec![tri, point], 1, LightSelect::Power, 1.0);
+        assert_eq!(lights.len(), 2);
+        let (a, b) = (lights.pmf(0), lights.pmf(1));
+        assert!((a / b / 2500.0 - 1.0).abs() < 1e-4, "pmf {a} and {b}");
+        assert!((a + b - 1.0).abs() < 1e-6);
+        // A light 10⁻⁴⁰ as powerful as another keeps a positive probability.
+        let faint = Light::Point { position: Vec3A::ZERO, intensity: Vec3A::splat(1e-10) };
+        let bright = Light::Point { position: Vec3A::ZERO, intensity: Vec3A::splat(1e30) };
+        let lights = LightCollection::new(vec![faint, bright], 0, LightSelect::Power, 1.0);
+        assert!(lights.pmf(0) > 0.0, "a light that could never be sampled biases the image");
     }
 }
