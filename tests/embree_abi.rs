@@ -206,21 +206,31 @@ fn batches_map_hits_back() {
     assert!(occluded.iter().enumerate().all(|(i, &o)| o == hits_square(i)), "{occluded:?}");
 }
 
-/// `(tmin, tmax)` is open at both ends under either intersection test: no hit at exactly
-/// t = tmin (a ray spawned on the plane with tmin = 0) or at exactly t = tmax.
+/// `(tmin, tmax)` is open: a ray spawned on the plane with tmin = 0 does not hit it, under
+/// either intersection test. At the segment's far ends Embree keeps the interval only to a
+/// few ulps, since its interval test and the t it reports round differently (on an AMD EPYC
+/// its packet kernels report t = 0.99999994 for this ray, yet miss it with tmax = 1 and hit
+/// it with tmin = 0.99999994): so the ends are checked 4 ulps either side of the t reported,
+/// for closest hits on both query paths and for occlusion. Rendering never depends on the
+/// ulps: shadow rays stop 10⁻⁴ short of their target.
 #[test]
 fn segment_ends_are_open() {
+    let ulps = |t: f32, n: i32| (0..n.abs()).fold(t, |t, _| if n > 0 { t.next_up() } else { t.next_down() });
     for robust in [false, true] {
         let backend = square(BuildOptions { robust, quality: Quality::Medium });
-        let down = lane_ray(2); // hits at exactly t = 1
+        let down = lane_ray(2);
+        let mut all = [Hit::MISS; 8];
+        backend.intersect(&[down; 8], &mut all, Coherence::Coherent);
+        let t = all[0].t;
+        assert!((t - 1.0).abs() <= 2.0 * f32::EPSILON, "robust {robust}: the square is at t = 1, not {t}");
         let on_plane = Ray { org: Vec3A::new(down.org.x, down.org.y, 0.0), ..down };
         let cases = [
             (Ray { dir: Vec3A::new(0.3, 0.2, -1.0), ..on_plane }, false),
             (Ray { dir: Vec3A::Z, ..on_plane }, false),
-            (Ray { tmax: 1.0, ..down }, false),
-            (Ray { tmin: 1.0, ..down }, false),
-            (Ray { tmax: 1.0f32.next_up(), ..down }, true),
-            (Ray { tmin: 1.0f32.next_down(), ..down }, true),
+            (Ray { tmax: ulps(t, -4), ..down }, false),
+            (Ray { tmin: ulps(t, 4), ..down }, false),
+            (Ray { tmax: ulps(t, 4), ..down }, true),
+            (Ray { tmin: ulps(t, -4), ..down }, true),
         ];
         let rays: Vec<Ray> = cases.iter().map(|c| c.0).collect();
         let mut hits = vec![Hit::MISS; rays.len()];
@@ -228,7 +238,7 @@ fn segment_ends_are_open() {
         for coherence in [Coherence::Coherent, Coherence::Incoherent] {
             backend.intersect(&rays, &mut hits, coherence);
             let got: Vec<bool> = hits.iter().map(Hit::is_hit).collect();
-            assert_eq!(got, cases.map(|c| c.1), "robust {robust}, {coherence:?}: {hits:?}");
+            assert_eq!(got, cases.map(|c| c.1), "robust {robust}, {coherence:?}, t = {t}: {hits:?}");
         }
         backend.occluded(&rays, &mut occluded);
         assert_eq!(occluded, cases.map(|c| c.1), "robust {robust}: occlusion");
