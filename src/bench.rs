@@ -29,7 +29,7 @@ pub fn incoherent_rays(scene: &Scene, count: usize, seed: u64) -> Vec<Ray> {
             let p = crate::geometry::ErrPoint::from_barycentric(a, b, c, b0, b1, b2);
             let dir = square_to_uniform_sphere(rng.get2(3));
             let n = (b - a).cross(c - a).normalize();
-            Ray { org: p.offset_towards(n, dir), tmin: 0.0, dir, tmax: f32::INFINITY }
+            Ray { org: p.offset_towards(n, dir), tmin: 0.0, dir, tmax: f32::INFINITY, origin: tri as u32 }
         })
         .collect()
 }

@@ -43,7 +43,7 @@ impl Camera {
         let sx = 2.0 * (x as f32 + jitter[0]) / self.width as f32 - 1.0;
         let sy = 1.0 - 2.0 * (y as f32 + jitter[1]) / self.height as f32;
         let dir = (self.forward + sx * self.right + sy * self.up).normalize();
-        Ray { org: self.origin, tmin: 0.0, dir, tmax: f32::INFINITY }
+        Ray { org: self.origin, tmin: 0.0, dir, tmax: f32::INFINITY, origin: Ray::NO_ORIGIN }
     }
 }
 

@@ -245,7 +245,7 @@ fn occlusion(bvh: &dyn Backend, embree: &dyn Backend, positions: &[Vec3A], indic
                 3 => 2.0,
                 _ => 1.001,
             };
-            Ray { org: on_edge - reach * w, tmin: 0.0, dir: reach * w, tmax }
+            Ray { org: on_edge - reach * w, tmin: 0.0, dir: reach * w, tmax, origin: Ray::NO_ORIGIN }
         })
         .filter(|r| r.dir != Vec3A::ZERO)
         .collect();
@@ -314,7 +314,7 @@ fn backends_agree_ray_by_ray() {
             let org = Vec3A::new(rng.get(0) * 2.0 - 1.0, rng.get(1) * 2.0 - 1.0, 1.5 + rng.get(2));
             let mut dir = square_to_uniform_sphere(rng.get2(3));
             dir.z = -dir.z.abs();
-            Ray { org, tmin: 0.0, dir, tmax: f32::INFINITY }
+            Ray { org, tmin: 0.0, dir, tmax: f32::INFINITY, origin: Ray::NO_ORIGIN }
         })
         .collect();
     check("slivers", &positions, &indices, incoherent, coherent_rays(Vec3A::new(0.05, 0.02, 3.0), Vec3A::ZERO, 320));

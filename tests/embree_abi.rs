@@ -34,7 +34,7 @@ fn square(options: BuildOptions) -> EmbreeBackend {
 /// A ray down onto the square at a point that differs per lane; the hit is at t = 1.
 fn lane_ray(lane: usize) -> Ray {
     let (x, y) = (-0.85 + 0.11 * lane as f32, 0.3 - 0.07 * lane as f32);
-    Ray { org: Vec3A::new(x, y, 2.0), tmin: 0.0, dir: Vec3A::new(0.0, 0.0, -2.0), tmax: f32::INFINITY }
+    Ray { org: Vec3A::new(x, y, 2.0), tmin: 0.0, dir: Vec3A::new(0.0, 0.0, -2.0), tmax: f32::INFINITY, origin: Ray::NO_ORIGIN }
 }
 
 fn expected_prim(ray: &Ray) -> u32 {
@@ -45,7 +45,7 @@ fn set_lane<const N: usize>(lanes: &mut RayLanes<N>, lane: usize, ray: &Ray) {
     (lanes.org_x[lane], lanes.org_y[lane], lanes.org_z[lane]) = (ray.org.x, ray.org.y, ray.org.z);
     (lanes.dir_x[lane], lanes.dir_y[lane], lanes.dir_z[lane]) = (ray.dir.x, ray.dir.y, ray.dir.z);
     (lanes.tnear[lane], lanes.tfar[lane], lanes.time[lane]) = (ray.tmin, ray.tmax, 0.0);
-    (lanes.mask[lane], lanes.id[lane], lanes.flags[lane]) = (u32::MAX, 0, 0);
+    (lanes.mask[lane], lanes.id[lane], lanes.flags[lane]) = (u32::MAX, ray.origin, 0);
 }
 
 /// `p = (1-u-v)·p0 + u·p1 + v·p2` must be the point at `t` on the ray.
@@ -79,7 +79,7 @@ fn intersect_guarded<const N: usize>(backend: &EmbreeBackend, lanes: usize, cohe
         set_lane(&mut packet.ray, lane, &lane_ray(lane));
         packet.hit.geom_id[lane] = INVALID_ID;
     }
-    backend.intersect_packet(&mut context.context, &ValidMask::first(lanes), packet, coherence);
+    backend.intersect_packet(&mut context.context, &ValidMask::first(lanes), packet, coherence, false);
     for lane in 0..lanes {
         let (ray, hit) = (lane_ray(lane), &packet.hit);
         assert_eq!(hit.geom_id[lane], 0, "lane {lane} of {N} missed");
@@ -114,7 +114,7 @@ fn occluded_guarded<const N: usize>(backend: &EmbreeBackend, lanes: usize) {
     for lane in 0..lanes {
         set_lane(&mut packet.0, lane, &ray(lane));
     }
-    backend.occluded_packet(&mut context.context, &ValidMask::first(lanes), packet);
+    backend.occluded_packet(&mut context.context, &ValidMask::first(lanes), packet, false);
     for lane in 0..lanes {
         let expected = if lane % 2 == 1 { 0.5 } else { f32::NEG_INFINITY };
         assert_eq!(packet.0.tfar[lane], expected, "lane {lane} of {N}");
@@ -204,6 +204,49 @@ fn batches_map_hits_back() {
     assert!(occluded.iter().enumerate().all(|(i, &o)| o == hits_square(i)), "{occluded:?}");
     backend.occluded_n::<1>(&rays, &mut occluded);
     assert!(occluded.iter().enumerate().all(|(i, &o)| o == hits_square(i)), "{occluded:?}");
+}
+
+/// A ray never hits the triangle it leaves (`Backend`), at every packet width: the filter reads
+/// each lane's origin and hit triangle at the right offsets. Rays leaving the triangle they
+/// would hit miss; rays leaving the other one, or none, hit.
+#[test]
+fn rays_never_hit_the_triangle_they_leave_at_any_width() {
+    for robust in [false, true] {
+        let backend = square(BuildOptions { robust, quality: Quality::Medium });
+        let rays: Vec<Ray> = (0..37)
+            .map(|i| {
+                let ray = lane_ray(i % 16);
+                let origin = match i % 3 {
+                    0 => expected_prim(&ray),
+                    1 => 1 - expected_prim(&ray),
+                    _ => Ray::NO_ORIGIN,
+                };
+                Ray { origin, ..ray }
+            })
+            .collect();
+        let hits_square = |i: usize| i % 3 != 0;
+        let mut hits = vec![Hit::MISS; rays.len()];
+        let mut check = |run: &dyn Fn(&mut [Hit]), path: &str| {
+            run(&mut hits);
+            for (i, (ray, hit)) in rays.iter().zip(&hits).enumerate() {
+                let want = if hits_square(i) { expected_prim(ray) } else { Hit::MISS.prim };
+                assert_eq!(hit.prim, want, "robust {robust}, {path}: ray {i} leaving {}", ray.origin);
+            }
+        };
+        check(&|h| backend.intersect_n::<1>(&rays, h, Coherence::Incoherent), "intersect_n::<1>");
+        check(&|h| backend.intersect_n::<4>(&rays, h, Coherence::Incoherent), "intersect_n::<4>");
+        check(&|h| backend.intersect(&rays, h, Coherence::Incoherent), "8 wide");
+        check(&|h| backend.intersect(&rays, h, Coherence::Coherent), "16 wide");
+        let mut occluded = vec![false; rays.len()];
+        for (width, run) in [
+            (1, EmbreeBackend::occluded_n::<1> as fn(&EmbreeBackend, &[Ray], &mut [bool])),
+            (4, EmbreeBackend::occluded_n::<4>),
+            (16, EmbreeBackend::occluded_n::<16>),
+        ] {
+            run(&backend, &rays, &mut occluded);
+            assert!(occluded.iter().enumerate().all(|(i, &o)| o == hits_square(i)), "robust {robust}, occluded_n::<{width}>: {occluded:?}");
+        }
+    }
 }
 
 /// `(tmin, tmax)` is open at both ends under either intersection test: no hit at exactly

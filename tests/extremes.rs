@@ -57,7 +57,7 @@ fn reintersections(kind: BackendKind, spread: bool) -> (u64, u64) {
         let target = (1.0 - b1 - b2) * p0 + b1 * p1 + b2 * p2;
         let org = point(&mut rng);
         let mut hit = [Hit::MISS];
-        backend.intersect(&[Ray { org, tmin: 0.0, dir: target - org, tmax: f32::INFINITY }], &mut hit, Coherence::Incoherent);
+        backend.intersect(&[Ray { org, tmin: 0.0, dir: target - org, tmax: f32::INFINITY, origin: Ray::NO_ORIGIN }], &mut hit, Coherence::Incoherent);
         if !hit[0].is_hit() {
             continue;
         }
@@ -69,9 +69,9 @@ fn reintersections(kind: BackendKind, spread: bool) -> (u64, u64) {
         let mut rays = Vec::with_capacity(5000);
         for _ in 0..2500 {
             let w = square_to_uniform_sphere(rng.next_2d());
-            rays.push(Ray { org: origins.towards(w), tmin: 0.0, dir: w, tmax: f32::INFINITY });
+            rays.push(Ray { org: origins.towards(w), tmin: 0.0, dir: w, tmax: f32::INFINITY, origin: 0 });
             let to = point(&mut rng);
-            rays.push(Ray { org: origins.towards(to - p.p), tmin: 0.0, dir: to - p.p, tmax: 1.0 });
+            rays.push(Ray { org: origins.towards(to - p.p), tmin: 0.0, dir: to - p.p, tmax: 1.0, origin: 0 });
         }
         let mut hits = vec![Hit::MISS; rays.len()];
         backend.intersect(&rays, &mut hits, Coherence::Incoherent);
@@ -90,8 +90,8 @@ fn reintersections(kind: BackendKind, spread: bool) -> (u64, u64) {
     (spawned, rehit)
 }
 
-/// Triangles at every scale from 10^-8 to 10^8 on both backends, and pbrt-v4's triangles,
-/// whose vertices each span those exponents, on the bvh backend: 10^6 rays each, none re-hits.
+/// Triangles at every scale from 10^-8 to 10^8, and pbrt-v4's triangles, whose vertices each
+/// span those exponents, on both backends: 10^6 rays each, none re-hits.
 #[test]
 fn rays_leaving_a_triangle_never_re_hit_it() {
     accel::set_flush_denormals();
@@ -99,13 +99,10 @@ fn rays_leaving_a_triangle_never_re_hit_it() {
         for spread in [false, true] {
             let (rays, rehit) = reintersections(kind, spread);
             println!("{kind:?}, spread {spread}: {rehit} of {rays} rays re-hit the triangle they left");
-            // Embree's intersection (Möller–Trumbore on edges relative to the origin) has no
-            // conservative t test as Woop's has: on slivers whose vertices lie orders of
-            // magnitude apart its t error passes the origin's error bound (measured: about 1%
-            // of rays). Only rejecting the origin's own triangle would fix that.
-            if kind == BackendKind::Bvh || !spread {
-                assert_eq!(rehit, 0, "{kind:?}, spread {spread}: {rehit} of {rays} rays re-hit the triangle they left");
-            }
+            // Embree's Möller–Trumbore has no conservative t test as Woop's has: on slivers
+            // whose vertices lie orders of magnitude apart its t error passes the origin's
+            // error bound (1% of these rays), so the backends reject the ray's own triangle.
+            assert_eq!(rehit, 0, "{kind:?}, spread {spread}: {rehit} of {rays} rays re-hit the triangle they left");
         }
     }
 }

@@ -27,15 +27,16 @@ fn rays_from_inside_a_closed_sphere_never_escape() {
         let mesh = Mesh { positions: &positions, indices: &indices };
         // Rays aimed exactly at vertices and edge midpoints are the hardest: they graze the
         // shared edges. Then random directions from random interior points.
-        let mut rays: Vec<Ray> = positions.iter().map(|&p| Ray { org: centre, tmin: 0.0, dir: p - centre, tmax: f32::INFINITY }).collect();
+        let mut rays: Vec<Ray> =
+            positions.iter().map(|&p| Ray { org: centre, tmin: 0.0, dir: p - centre, tmax: f32::INFINITY, origin: Ray::NO_ORIGIN }).collect();
         for tri in &indices {
             let mid = 0.5 * (positions[tri[0] as usize] + positions[tri[1] as usize]);
-            rays.push(Ray { org: centre, tmin: 0.0, dir: mid - centre, tmax: f32::INFINITY });
+            rays.push(Ray { org: centre, tmin: 0.0, dir: mid - centre, tmax: f32::INFINITY, origin: Ray::NO_ORIGIN });
         }
         for i in 0..300_000u64 {
             let rng = Rng::new(9, i, 0);
             let org = centre + 0.9 * radius * rng.get(0).cbrt() * square_to_uniform_sphere(rng.get2(1));
-            rays.push(Ray { org, tmin: 0.0, dir: square_to_uniform_sphere(rng.get2(3)), tmax: f32::INFINITY });
+            rays.push(Ray { org, tmin: 0.0, dir: square_to_uniform_sphere(rng.get2(3)), tmax: f32::INFINITY, origin: Ray::NO_ORIGIN });
         }
         for (kind, robust, watertight) in configurations() {
             let options = BuildOptions { robust, ..BuildOptions::default() };

@@ -83,11 +83,16 @@ impl BvhBackend {
                 let slot = state.primitive_id as usize;
                 let [p0, p1, p2] = self.tris[slot];
                 if let Some((t, u, v)) = wt.intersect_axes::<KX, KY, KZ>(p0, p1, p2, ray.tmin, node_ray.tmax) {
-                    best = Hit { t, prim: self.prim_ids[slot], u, v };
-                    if ANY_HIT {
-                        break 'traversal;
+                    let prim = self.prim_ids[slot];
+                    // Never the ray's own triangle (see `Backend`): the conservative test above
+                    // has not been seen to report it, but the rule is both backends'.
+                    if prim != ray.origin {
+                        best = Hit { t, prim, u, v };
+                        if ANY_HIT {
+                            break 'traversal;
+                        }
+                        node_ray.shrink(t);
                     }
-                    node_ray.shrink(t);
                 }
             });
         }

@@ -18,6 +18,13 @@ pub struct Ray {
     pub tmin: f32,
     pub dir: Vec3A,
     pub tmax: f32,
+    /// The triangle the ray leaves, which no query reports (see `Backend`), or `NO_ORIGIN`.
+    pub origin: u32,
+}
+
+impl Ray {
+    /// `origin` of a ray that leaves no triangle (a camera ray).
+    pub const NO_ORIGIN: u32 = u32::MAX;
 }
 
 /// Closest-hit record. Barycentrics follow Embree: `p = (1-u-v)·p0 + u·p1 + v·p2`.
@@ -70,6 +77,11 @@ pub enum Quality {
     High,
 }
 
+/// Neither query reports a hit on the ray's `origin` triangle. Triangles are flat, so a ray
+/// leaving one can never meet it again, but the spawn offset (`geometry::ErrPoint::origins`)
+/// bounds only the error of the hit point, not that of a backend's intersection arithmetic:
+/// Embree's, on slivers whose vertices lie orders of magnitude apart, exceeds it (measured: 1%
+/// of rays re-hit their own triangle; `tests/extremes.rs`). Both backends apply the rule alike.
 pub trait Backend: Send + Sync {
     /// Closest hit for every ray; `hits[i]` becomes `Hit::MISS` where `rays[i]` hits nothing.
     fn intersect(&self, rays: &[Ray], hits: &mut [Hit], coherence: Coherence);

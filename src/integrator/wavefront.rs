@@ -255,8 +255,8 @@ impl<'a> Wavefront<'a> {
                         if value != Vec3A::ZERO {
                             let org = origins.towards(ls.wi);
                             shadow_rays.push(match ls.target {
-                                Some(end) => Ray { org, tmin: 0.0, dir: end - org, tmax: SHADOW_END },
-                                None => Ray { org, tmin: 0.0, dir: ls.wi, tmax: f32::INFINITY },
+                                Some(end) => Ray { org, tmin: 0.0, dir: end - org, tmax: SHADOW_END, origin: hit.prim },
+                                None => Ray { org, tmin: 0.0, dir: ls.wi, tmax: f32::INFINITY, origin: hit.prim },
                             });
                             shadow_paths.push(path);
                             shadow_values.push(value);
@@ -281,7 +281,7 @@ impl<'a> Wavefront<'a> {
             state.throughput *= bs.weight;
             state.bsdf_pdf = bs.pdf;
             state.origin = it.p.p;
-            next_rays.push(Ray { org: origins.towards(wi), tmin: 0.0, dir: wi, tmax: f32::INFINITY });
+            next_rays.push(Ray { org: origins.towards(wi), tmin: 0.0, dir: wi, tmax: f32::INFINITY, origin: hit.prim });
             next_live.push(path);
             state.rays += 1;
         }

@@ -52,7 +52,7 @@ impl<const N: usize> RayLanes<N> {
         time: [0.0; N],
         tfar: [0.0; N],
         mask: [u32::MAX; N],
-        id: [0; N],
+        id: [INVALID_ID; N],
         flags: [0; N],
     };
 }
@@ -132,6 +132,8 @@ impl Default for QueryContext {
 
 pub const QUERY_FLAG_INCOHERENT: u32 = 0;
 pub const QUERY_FLAG_COHERENT: u32 = 1 << 16;
+/// `RTC_RAY_QUERY_FLAG_INVOKE_ARGUMENT_FILTER`: the arguments' filter runs for every geometry.
+const QUERY_FLAG_INVOKE_ARGUMENT_FILTER: u32 = 1 << 1;
 const FEATURE_FLAG_ALL: u32 = u32::MAX;
 
 /// `RTCIntersectArguments` and `RTCOccludedArguments` (same layout), including the trailing
@@ -147,8 +149,55 @@ struct QueryArguments {
 }
 
 impl QueryArguments {
-    fn new(context: &mut QueryContext, flags: u32) -> Self {
-        QueryArguments { flags, feature_mask: FEATURE_FLAG_ALL, context, filter: ptr::null(), callback: ptr::null(), min_width_distance_factor: 0.0 }
+    /// `leaving`: the lanes' `id`s hold the triangles their rays leave, which `reject_origin`
+    /// rejects; without, no filter runs (camera rays leave no triangle).
+    fn new(context: &mut QueryContext, flags: u32, leaving: bool) -> Self {
+        let (flags, filter) =
+            if leaving { (flags | QUERY_FLAG_INVOKE_ARGUMENT_FILTER, reject_origin as *const c_void) } else { (flags, ptr::null()) };
+        QueryArguments { flags, feature_mask: FEATURE_FLAG_ALL, context, filter, callback: ptr::null(), min_width_distance_factor: 0.0 }
+    }
+}
+
+/// `RTCFilterFunctionNArguments`. `ray` and `hit` point to `RTCRayN` and `RTCHitN`: N lanes
+/// of each field in turn (for a single ray, N = 1).
+#[repr(C)]
+struct FilterArguments {
+    valid: *mut i32,
+    geometry_user: *mut c_void,
+    context: *mut QueryContext,
+    ray: *const u32,
+    hit: *const u32,
+    n: u32,
+}
+
+/// The argument filter: rejects each candidate hit on the triangle that its ray leaves, held
+/// in the ray's `id` (`Backend`'s rule; `Ray::NO_ORIGIN` is `INVALID_ID`, which no hit has).
+unsafe extern "C" fn reject_origin(args: *const FilterArguments) {
+    // SAFETY: Embree passes valid arguments whose arrays hold `n` lanes of every field, and
+    // `n` is a packet width: 1 (rtcIntersect1, rtcOccluded1), 4, 8 or 16.
+    unsafe {
+        let args = &*args;
+        // Embree passes the whole packet even for one candidate: a constant width with
+        // unaliased arrays compares all lanes at once (a lane at a time was 3% of a render).
+        match args.n {
+            16 => reject_lanes::<16>(args),
+            8 => reject_lanes::<8>(args),
+            4 => reject_lanes::<4>(args),
+            _ => reject_lanes::<1>(args),
+        }
+    }
+}
+
+/// `reject_origin` for `N` lanes: `id` is RTCRayN's 11th field (after org, tnear, dir, time,
+/// tfar and mask) and `primID` RTCHitN's 6th (after Ng, u and v), unchanged since 4.0.
+///
+/// SAFETY: `args` holds `N` lanes of each field, and Embree reads `valid` only after the call.
+#[inline(always)]
+unsafe fn reject_lanes<const N: usize>(args: &FilterArguments) {
+    let (origins, prims, valid) =
+        unsafe { (&*(args.ray.add(10 * N) as *const [u32; N]), &*(args.hit.add(5 * N) as *const [u32; N]), &mut *(args.valid as *mut [i32; N])) };
+    for lane in 0..N {
+        valid[lane] &= -i32::from(origins[lane] != prims[lane]);
     }
 }
 
@@ -267,6 +316,9 @@ impl Scene {
     ) -> Result<Scene, Error> {
         // SAFETY: a live device; a null scene is checked before use.
         let handle = unsafe { sys::rtcNewScene(device.handle) };
+        // The argument filter of rays that leave a triangle (`reject_origin`) runs only in
+        // scenes built for it.
+        let flags = flags | sys::RTCSceneFlags::FILTER_FUNCTION_IN_ARGUMENTS;
         if handle.is_null() {
             device.check("creating the scene")?;
             return Err(Error::msg("embree: rtcNewScene returned null"));
@@ -330,11 +382,19 @@ impl Scene {
     }
 
     /// Closest hit for the lanes `valid` marks (ignored for N = 1). Misses keep
-    /// `hit.geom_id == INVALID_ID`, which the caller must set beforehand.
+    /// `hit.geom_id == INVALID_ID`, which the caller must set beforehand. `leaving`: no hit
+    /// on the triangle in a lane's `id` is taken.
     #[inline]
-    pub fn intersect<const N: usize>(&self, valid: &ValidMask<N>, packet: &mut RayHitPacket<N>, context: &mut QueryContext, flags: u32) {
+    pub fn intersect<const N: usize>(
+        &self,
+        valid: &ValidMask<N>,
+        packet: &mut RayHitPacket<N>,
+        context: &mut QueryContext,
+        flags: u32,
+        leaving: bool,
+    ) {
         const { assert!(matches!(N, 1 | 4 | 8 | 16)) };
-        let mut args = QueryArguments::new(context, flags);
+        let mut args = QueryArguments::new(context, flags, leaving);
         let (v, p, a) = (valid.0.as_ptr(), packet as *mut RayHitPacket<N>, &mut args as *mut QueryArguments);
         // SAFETY: the scene is committed; `packet` is at least as large as the library's
         // RTCRayHitN and aligned for it (the version check keeps it so); the casts only rename
@@ -350,10 +410,11 @@ impl Scene {
     }
 
     /// Occlusion for the lanes `valid` marks: Embree sets `tfar` to -inf where occluded.
+    /// `leaving` as in `intersect`.
     #[inline]
-    pub fn occluded<const N: usize>(&self, valid: &ValidMask<N>, packet: &mut RayPacket<N>, context: &mut QueryContext) {
+    pub fn occluded<const N: usize>(&self, valid: &ValidMask<N>, packet: &mut RayPacket<N>, context: &mut QueryContext, leaving: bool) {
         const { assert!(matches!(N, 1 | 4 | 8 | 16)) };
-        let mut args = QueryArguments::new(context, QUERY_FLAG_INCOHERENT);
+        let mut args = QueryArguments::new(context, QUERY_FLAG_INCOHERENT, leaving);
         let (v, p, a) = (valid.0.as_ptr(), packet as *mut RayPacket<N>, &mut args as *mut QueryArguments);
         // SAFETY: as in `intersect`; ray structs are unchanged since 4.0.
         unsafe {

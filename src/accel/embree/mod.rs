@@ -10,6 +10,9 @@
 //! `tnear = next_up(tmin)`, at least the smallest normal float (DAZ reads a subnormal as 0);
 //! that is the open interval exactly. Embree requires `tmin >= 0`.
 //!
+//! A ray's `origin` triangle goes in its lane's `id`, and an argument filter rejects hits on
+//! it (`Backend`'s rule); batches that leave no triangle (camera rays) run without the filter.
+//!
 //! embree4-rs is not used: its device and scene handles are private (so no error callback, no
 //! device properties, no packets), its `Device::try_new` passes an unterminated config string,
 //! its every call polls `rtcGetDeviceError` through an enum that 4.3+ can overflow, and its
@@ -118,8 +121,15 @@ impl<const N: usize> RayLanes<N> {
             (self.dir_x[lane], self.dir_y[lane], self.dir_z[lane]) = (ray.dir.x, ray.dir.y, ray.dir.z);
             self.tnear[lane] = if closed_start { ray.tmin.next_up().max(f32::MIN_POSITIVE) } else { ray.tmin };
             self.tfar[lane] = tfar(ray.tmax);
+            self.id[lane] = ray.origin;
         }
     }
+}
+
+/// Whether any ray leaves a triangle, so that the query needs the filter that rejects it.
+#[inline]
+fn leaving(rays: &[Ray]) -> bool {
+    rays.iter().any(|r| r.origin != Ray::NO_ORIGIN)
 }
 
 /// Where Embree's segment ends for our open one (see the module docs).
@@ -131,7 +141,8 @@ fn tfar(tmax: f32) -> f32 {
 impl EmbreeBackend {
     /// One packet of N (1, 4, 8 or 16) closest-hit queries: the raw call behind `intersect`,
     /// public for the ABI test and the width benchmarks. The lanes go to Embree as they are (no
-    /// open-interval mapping); set `hit.geom_id` to INVALID_ID first.
+    /// open-interval mapping); set `hit.geom_id` to INVALID_ID first. `leaving`: each lane's
+    /// `id` is the triangle its ray leaves, on which no hit is taken.
     #[inline]
     pub fn intersect_packet<const N: usize>(
         &self,
@@ -139,14 +150,16 @@ impl EmbreeBackend {
         valid: &ValidMask<N>,
         packet: &mut RayHitPacket<N>,
         coherence: Coherence,
+        leaving: bool,
     ) {
-        self.scene.intersect(valid, packet, context, query_flags(coherence));
+        self.scene.intersect(valid, packet, context, query_flags(coherence), leaving);
     }
 
     /// One packet of N occlusion queries; occluded lanes come back with `tfar == -inf`.
+    /// `leaving` as in `intersect_packet`.
     #[inline]
-    pub fn occluded_packet<const N: usize>(&self, context: &mut QueryContext, valid: &ValidMask<N>, packet: &mut RayPacket<N>) {
-        self.scene.occluded(valid, packet, context);
+    pub fn occluded_packet<const N: usize>(&self, context: &mut QueryContext, valid: &ValidMask<N>, packet: &mut RayPacket<N>, leaving: bool) {
+        self.scene.occluded(valid, packet, context, leaving);
     }
 
     /// `Backend::intersect` at packet width N; consecutive rays share a packet.
@@ -165,7 +178,7 @@ impl EmbreeBackend {
             packet.hit.u = [Hit::MISS.u; N];
             packet.hit.v = [Hit::MISS.v; N];
             let valid = if rays.len() == N { &full } else { &ValidMask::first(rays.len()) };
-            self.intersect_packet(&mut context, valid, &mut packet, coherence);
+            self.intersect_packet(&mut context, valid, &mut packet, coherence, leaving(rays));
             for (lane, hit) in hits.iter_mut().enumerate() {
                 let prim = packet.hit.prim_id[lane];
                 let t = if prim == Hit::MISS.prim { Hit::MISS.t } else { packet.ray.tfar[lane] };
@@ -184,7 +197,7 @@ impl EmbreeBackend {
             packet.0.set(rays, self.robust);
             let ends = packet.0.tfar;
             let valid = if rays.len() == N { &full } else { &ValidMask::first(rays.len()) };
-            self.occluded_packet(&mut context, valid, &mut packet);
+            self.occluded_packet(&mut context, valid, &mut packet, leaving(rays));
             for ((out, end), set) in occluded.iter_mut().zip(packet.0.tfar).zip(ends) {
                 // Embree writes -inf into tfar on occlusion and leaves it alone otherwise, so any
                 // change means occluded (comparing bits keeps NaN and -inf inputs unoccluded).
