@@ -21,13 +21,18 @@ pub const DECISION_EVERY: u32 = 4;
 /// non-finite one is.
 pub const RADIANCE_LIMIT: f32 = 4294967296.0;
 
+/// The largest magnitude of `sum_exponent`: f32 brightness needs less than ±150, and 2e stays a
+/// normal f64 exponent (`pow2`).
+pub const SUM_EXPONENT_LIMIT: i32 = 400;
+
 /// The power of two a render's exact sums are scaled by, from its lights' `brightness`
 /// (`LightCollection::sum_exponent`): radiance then lies within the grid's range
 /// (2^−41 to `RADIANCE_LIMIT` kept exactly) relative to it, whatever the scene's units. A
 /// scene with walls emitting 10^−30 or 10^30 renders as one emitting 1.
 pub fn sum_exponent(brightness: f32) -> i32 {
     if brightness.is_finite() && brightness > 0.0 {
-        (brightness as f64).log2().floor().clamp(-400.0, 400.0) as i32
+        let limit = SUM_EXPONENT_LIMIT as f64;
+        (brightness as f64).log2().floor().clamp(-limit, limit) as i32
     } else {
         0
     }

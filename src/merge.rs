@@ -46,6 +46,13 @@ fn check(parts: &[(PathBuf, Header)]) -> Result<(Vec<usize>, Vec<String>), Error
                 format!("rendered from other scene files or settings than {first_name} (image hash {:032x}, not {:032x})", h.hash, first.hash),
             ));
         }
+        // The scale is a function of the scene, which the hash covers: only damage differs.
+        if h.exponent != first.exponent {
+            return Err(Error::at(
+                path,
+                format!("corrupt render state: sum scale exponent {}, but {first_name}'s is {}", h.exponent, first.exponent),
+            ));
+        }
     }
     let mut order: Vec<usize> = (0..parts.len()).collect();
     order.sort_by_key(|&i| (parts[i].1.samples.start, parts[i].1.samples.end));

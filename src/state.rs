@@ -23,7 +23,7 @@
 //! first); then the rays its samples traced (u64).
 
 use crate::error::Error;
-use crate::film::{Accumulator, Buffer, ExactSum, PixelSums, DECISION_EVERY};
+use crate::film::{Accumulator, Buffer, ExactSum, PixelSums, DECISION_EVERY, SUM_EXPONENT_LIMIT};
 use std::io::Read;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
@@ -74,6 +74,13 @@ impl Fnv64 {
             self.0 = (self.0 ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
         }
     }
+}
+
+/// The checksum of a state whose other bytes are `body` (the fuzz target sets it too).
+pub(crate) fn checksum(body: &[u8]) -> u64 {
+    let mut sum = Fnv64::new();
+    sum.update(body);
+    sum.0
 }
 
 /// FNV-1a, 128-bit, over the contents of every scene file and a description of the resolved
@@ -134,9 +141,8 @@ pub fn write(path: &Path, header: &Header, film: &Accumulator) -> Result<(), Err
         }
         bytes.extend_from_slice(&p.rays.to_le_bytes());
     }
-    let mut checksum = Fnv64::new();
-    checksum.update(&bytes);
-    bytes.extend_from_slice(&checksum.0.to_le_bytes());
+    let sum = checksum(&bytes);
+    bytes.extend_from_slice(&sum.to_le_bytes());
     debug_assert_eq!(bytes.len() as u64, header.file_bytes());
     crate::film::write_atomically(path, |temp| std::fs::write(temp, &bytes).map_err(|e| e.to_string()))
 }
@@ -181,6 +187,9 @@ fn parse_header(path: &Path, bytes: &[u8], file_len: u64) -> Result<Header, Erro
     if header.samples.is_empty() {
         return bad(format!("corrupt render state: empty sample range {}..{}", header.samples.start, header.samples.end));
     }
+    if !(-SUM_EXPONENT_LIMIT..=SUM_EXPONENT_LIMIT).contains(&header.exponent) {
+        return bad(format!("corrupt render state: sum scale exponent {}, beyond ±{SUM_EXPONENT_LIMIT}", header.exponent));
+    }
     let expected = header.file_bytes();
     if file_len < expected {
         return bad(format!("truncated render state: {file_len} bytes of {expected}"));
@@ -223,9 +232,7 @@ pub fn read(path: &Path) -> Result<(Header, Accumulator), Error> {
         return Err(Error::at(path, format!("truncated render state: {} bytes read of {len}", bytes.len())));
     }
     let (body, stored) = bytes.split_at(bytes.len() - CHECKSUM_BYTES);
-    let mut checksum = Fnv64::new();
-    checksum.update(body);
-    if checksum.0 != u64::from_le_bytes(stored.try_into().expect("8 bytes")) {
+    if checksum(body) != u64::from_le_bytes(stored.try_into().expect("8 bytes")) {
         return Err(Error::at(path, "corrupt render state: checksum mismatch"));
     }
     let (count, decision) = (header.samples.len() as u32, decision_samples(&header.samples));
@@ -239,6 +246,12 @@ pub fn read(path: &Path) -> Result<(Header, Accumulator), Error> {
             ..Buffer::default()
         };
         *p = PixelSums { first: header.samples.start, decision: buffer(0), estimate: buffer(BUFFER_BYTES), rays: u64_at(record, 2 * BUFFER_BYTES) };
+        // Each sample traces fewer than 2^32 rays (`PixelSums::add`), so sums of disjoint
+        // sample ranges, which together hold fewer than 2^32 samples, cannot overflow.
+        if p.rays > count as u64 * u32::MAX as u64 {
+            let (x, y) = (i % header.width as usize, i / header.width as usize);
+            return Err(Error::at(path, format!("corrupt render state: pixel ({x}, {y}) traced {} rays in {count} samples", p.rays)));
+        }
         if p.decision.count != decision || p.estimate.count != count - decision {
             let (x, y) = (i % header.width as usize, i / header.width as usize);
             return Err(Error::at(

@@ -345,3 +345,57 @@ fn backend_embree_without_the_embree_feature_is_refused() {
     let s = scene.to_str().unwrap();
     assert_rejected(&["bench", s, "--backend", "embree", "--rays", "64", "--rounds", "1", "-q"], &out, &["--backend embree", "`embree` feature"]);
 }
+
+/// `bytes` with its last 8, the checksum (FNV-1a 64 of the rest), set right: a state damaged
+/// in a way the checksum cannot see, as a writer's bug or a crafted file would be.
+fn with_checksum(mut bytes: Vec<u8>) -> Vec<u8> {
+    let body = bytes.len() - 8;
+    let sum = bytes[..body].iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3));
+    bytes[body..].copy_from_slice(&sum.to_le_bytes());
+    bytes
+}
+
+/// Render states whose fields are out of what fastpt writes, with a valid checksum (found in
+/// review for the render_state fuzz target): a scale exponent that would make 2^e no f64
+/// (a panic with debug assertions, garbage without), a ray count no samples can trace (an
+/// overflow when merged or resumed), and merge parts whose exponents differ. `--resume` and
+/// `fastpt merge` refuse each.
+#[test]
+fn render_states_out_of_range_are_refused() {
+    let dir = temp_dir("bad-state");
+    let scene = write_scene(&dir, TRIANGLE, None);
+    let s = scene.to_str().unwrap();
+    let (a, b) = (dir.join("a.fpst"), dir.join("b.fpst"));
+    // A light, so that a resumed render prints no note before its refusal.
+    let flags = ["-q", "--width", "2", "--height", "1", "--point-light", "0.2,0.2,1:1,1,1"];
+    for (path, samples) in [(&a, "0..2"), (&b, "2..4")] {
+        let out = fastpt(
+            &[&[s], &flags[..], &["--samples", samples, "--state", path.to_str().unwrap(), "-o", dir.join("x.exr").to_str().unwrap()]].concat(),
+        );
+        assert!(out.status.success(), "{}", stderr(&out));
+    }
+    std::fs::remove_file(dir.join("x.exr")).unwrap();
+    let good = std::fs::read(&b).unwrap();
+    let out = dir.join("out.exr");
+    let bad = dir.join("bad.fpst");
+    let (a_arg, bad_arg, o) = (a.to_str().unwrap(), bad.to_str().unwrap(), out.to_str().unwrap());
+    let patched = |at: usize, value: &[u8]| {
+        let mut bytes = good.clone();
+        bytes[at..at + value.len()].copy_from_slice(value);
+        std::fs::write(&bad, with_checksum(bytes)).unwrap();
+    };
+    for exponent in [i32::MAX, i32::MIN, 401, -401] {
+        patched(52, &exponent.to_le_bytes());
+        let needles = ["bad.fpst", &format!("sum scale exponent {exponent}, beyond ±400")];
+        assert_rejected(&["merge", a_arg, bad_arg, "-o", o], &out, &needles);
+        assert_rejected(&[&[s], &flags[..], &["--spp", "8", "--resume", bad_arg, "-o", o]].concat(), &out, &needles);
+    }
+    let exponent = i32::from_le_bytes(good[52..56].try_into().unwrap());
+    patched(52, &(exponent + 1).to_le_bytes());
+    let needle = format!("sum scale exponent {}, but {}'s is {exponent}", exponent + 1, a.display());
+    assert_rejected(&["merge", a_arg, bad_arg, "-o", o], &out, &["bad.fpst", &needle]);
+    // Pixel (1, 0)'s ray count, the last 8 bytes of its 304.
+    patched(56 + 2 * 304 - 8, &u64::MAX.to_le_bytes());
+    assert_rejected(&["merge", a_arg, bad_arg, "-o", o], &out, &["bad.fpst", "pixel (1, 0) traced 18446744073709551615 rays in 2 samples"]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
