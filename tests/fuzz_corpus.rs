@@ -40,3 +40,9 @@ fn scene_file_corpus_never_panics() {
     let panicked = replay("scene_file", fastpt::testing::fuzz::scene_file);
     assert!(panicked.is_empty(), "panicked: {panicked:?}");
 }
+
+#[test]
+fn render_state_corpus_never_panics() {
+    let panicked = replay("render_state", fastpt::testing::fuzz::render_state);
+    assert!(panicked.is_empty(), "panicked: {panicked:?}");
+}

@@ -1,13 +1,15 @@
 //! The fuzzing entry points, shared by the cargo-fuzz targets (`fuzz/`) and the corpus replay
 //! (`tests/fuzz_corpus.rs`), so that what the fuzzer found is replayed through the same code.
-//! Each takes the fuzzer's bytes, writes them as scene files into `dir`, and runs them through
+//! Each takes the fuzzer's bytes and writes them as files into `dir`. Scene files go through
 //! the CLI's own path: load, prepare (check and compile), build the BVH and render a 4×4 image
-//! at one sample per pixel. Any error is a pass; only a panic, an abort or a hang is a find.
+//! at one sample per pixel; render states through `fastpt merge`'s. Any error is a pass; only
+//! a panic, an abort or a hang is a find.
 
 use crate::accel::{self, BackendKind, BuildOptions};
 use crate::cli::{prepare, Cli, Options};
 use crate::error::Error;
-use crate::scene;
+use crate::film::Estimator;
+use crate::{merge, scene, state};
 use clap::Parser;
 use std::path::Path;
 
@@ -43,6 +45,40 @@ pub fn scene_file(dir: &Path, data: &[u8]) -> Result<(), Error> {
     write(&dir.join("s.obj"), SCENE_FILE_OBJ.as_bytes());
     write(&dir.join("s.toml"), data);
     run(&dir.join("s.toml"))
+}
+
+/// `data` is a render state `s.fpst` whose last 8 bytes, its checksum, the harness sets (so
+/// that mutations get past it to the fields it guards; the checksum's own refusal is a unit
+/// test's). The state goes through `fastpt merge s.fpst -o m.exr`: header, sample ranges, the
+/// whole read, the film and the image; a state from sample 0 with `--state m.fpst`, read back,
+/// and any other with `--allow-gaps`. Then its sums are added to themselves, as a merge of
+/// several parts and `--resume` add to sums, and both estimators' films are built.
+pub fn render_state(dir: &Path, data: &[u8]) -> Result<(), Error> {
+    let path = dir.join("s.fpst");
+    let mut bytes = data.to_vec();
+    if let Some(body) = bytes.len().checked_sub(8) {
+        let sum = state::checksum(&bytes[..body]);
+        bytes[body..].copy_from_slice(&sum.to_le_bytes());
+    }
+    write(&path, &bytes);
+    let from_zero = state::read_header(&path).is_ok_and(|h| h.samples.start == 0);
+    let merged = dir.join("m.fpst");
+    let _ = std::fs::remove_file(&merged);
+    let state = from_zero.then(|| merged.clone());
+    merge::run(&merge::Args { parts: vec![path.clone()], output: dir.join("m.exr"), state, allow_gaps: !from_zero, aov: None })?;
+    if from_zero {
+        state::read(&merged)?;
+    }
+    // As a merge with the part that follows it, which needs sample indices left for one.
+    let (header, mut film) = state::read(&path)?;
+    if header.samples.end.checked_add(header.samples.len() as u32).is_some() {
+        for p in &mut film.pixels {
+            *p = p.merged(p);
+        }
+    }
+    film.film(Estimator::AllSamples);
+    film.film(Estimator::EstimateBuffer);
+    Ok(())
 }
 
 /// A new file each time: ext4 flushes a truncated-and-rewritten file on close, which made

@@ -1,0 +1,18 @@
+//! A render state (`.fpst`), read and merged as `fastpt merge` and `--resume` read theirs; the
+//! harness sets its checksum.
+#![no_main]
+
+use libfuzzer_sys::fuzz_target;
+use std::path::PathBuf;
+use std::sync::LazyLock;
+
+/// One scratch directory per fuzzing process (libFuzzer runs inputs one at a time).
+static DIR: LazyLock<PathBuf> = LazyLock::new(|| {
+    let dir = std::env::temp_dir().join(format!("fastpt-fuzz-state-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("a scratch directory");
+    dir
+});
+
+fuzz_target!(|data: &[u8]| {
+    let _ = fastpt::testing::fuzz::render_state(&DIR, data);
+});
