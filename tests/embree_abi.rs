@@ -224,7 +224,7 @@ fn rays_never_hit_the_triangle_they_leave_at_any_width() {
                 Ray { origin, ..ray }
             })
             .collect();
-        let hits_square = |i: usize| i % 3 != 0;
+        let hits_square = |i: usize| !i.is_multiple_of(3);
         let mut hits = vec![Hit::MISS; rays.len()];
         let mut check = |run: &dyn Fn(&mut [Hit]), path: &str| {
             run(&mut hits);
