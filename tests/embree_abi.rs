@@ -79,7 +79,7 @@ fn intersect_guarded<const N: usize>(backend: &EmbreeBackend, lanes: usize, cohe
         set_lane(&mut packet.ray, lane, &lane_ray(lane));
         packet.hit.geom_id[lane] = INVALID_ID;
     }
-    backend.intersect_packet(&mut context.context, &ValidMask::first(lanes), packet, coherence, false);
+    backend.intersect_packet(&mut context.context, &ValidMask::first(lanes), packet, coherence);
     for lane in 0..lanes {
         let (ray, hit) = (lane_ray(lane), &packet.hit);
         assert_eq!(hit.geom_id[lane], 0, "lane {lane} of {N} missed");
@@ -206,9 +206,10 @@ fn batches_map_hits_back() {
     assert!(occluded.iter().enumerate().all(|(i, &o)| o == hits_square(i)), "{occluded:?}");
 }
 
-/// A ray never hits the triangle it leaves (`Backend`), at every packet width: the filter reads
-/// each lane's origin and hit triangle at the right offsets. Rays leaving the triangle they
-/// would hit miss; rays leaving the other one, or none, hit.
+/// A ray never hits the triangle it leaves (`Backend`), at every packet width: closest hits
+/// are traced again past it, and the occlusion filter reads each lane's origin and hit
+/// triangle at the right offsets. Rays leaving the triangle they would hit miss; rays leaving
+/// the other one, or none, hit.
 #[test]
 fn rays_never_hit_the_triangle_they_leave_at_any_width() {
     for robust in [false, true] {

@@ -101,7 +101,7 @@ fn rays_leaving_a_triangle_never_re_hit_it() {
             println!("{kind:?}, spread {spread}: {rehit} of {rays} rays re-hit the triangle they left");
             // Embree's Möller–Trumbore has no conservative t test as Woop's has: on slivers
             // whose vertices lie orders of magnitude apart its t error passes the origin's
-            // error bound (1% of these rays), so the backends reject the ray's own triangle.
+            // error bound (0.7% of these rays), so the backends reject the ray's own triangle.
             assert_eq!(rehit, 0, "{kind:?}, spread {spread}: {rehit} of {rays} rays re-hit the triangle they left");
         }
     }

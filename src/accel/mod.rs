@@ -80,7 +80,7 @@ pub enum Quality {
 /// Neither query reports a hit on the ray's `origin` triangle. Triangles are flat, so a ray
 /// leaving one can never meet it again, but the spawn offset (`geometry::ErrPoint::origins`)
 /// bounds only the error of the hit point, not that of a backend's intersection arithmetic:
-/// Embree's, on slivers whose vertices lie orders of magnitude apart, exceeds it (measured: 1%
+/// Embree's, on slivers whose vertices lie orders of magnitude apart, exceeds it (measured: 0.7%
 /// of rays re-hit their own triangle; `tests/extremes.rs`). Both backends apply the rule alike.
 pub trait Backend: Send + Sync {
     /// Closest hit for every ray; `hits[i]` becomes `Hit::MISS` where `rays[i]` hits nothing.

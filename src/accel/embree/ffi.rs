@@ -150,7 +150,7 @@ struct QueryArguments {
 
 impl QueryArguments {
     /// `leaving`: the lanes' `id`s hold the triangles their rays leave, which `reject_origin`
-    /// rejects; without, no filter runs (camera rays leave no triangle).
+    /// rejects; without, no filter runs.
     fn new(context: &mut QueryContext, flags: u32, leaving: bool) -> Self {
         let (flags, filter) =
             if leaving { (flags | QUERY_FLAG_INVOKE_ARGUMENT_FILTER, reject_origin as *const c_void) } else { (flags, ptr::null()) };

@@ -10,8 +10,10 @@
 //! `tnear = next_up(tmin)`, at least the smallest normal float (DAZ reads a subnormal as 0);
 //! that is the open interval exactly. Embree requires `tmin >= 0`.
 //!
-//! A ray's `origin` triangle goes in its lane's `id`, and an argument filter rejects hits on
-//! it (`Backend`'s rule); batches that leave no triangle (camera rays) run without the filter.
+//! A ray never hits its `origin` triangle (`Backend`'s rule): the triangle goes in the lane's
+//! `id`, where an argument filter rejects it. Occlusion queries of rays that leave a triangle
+//! run with the filter; a closest hit runs without, and is traced again with it only if it
+//! found the ray's own triangle.
 //!
 //! embree4-rs is not used: its device and scene handles are private (so no error callback, no
 //! device properties, no packets), its `Device::try_new` passes an unterminated config string,
@@ -126,6 +128,26 @@ impl<const N: usize> RayLanes<N> {
     }
 }
 
+impl<const N: usize> RayHitPacket<N> {
+    /// Embree writes the hit fields only on a hit, so a miss reads back as Hit::MISS without
+    /// a branch (misses are frequent and unpredictable).
+    #[inline]
+    fn clear_hits(&mut self) {
+        self.hit.geom_id = [INVALID_ID; N];
+        self.hit.prim_id = [Hit::MISS.prim; N];
+        self.hit.u = [Hit::MISS.u; N];
+        self.hit.v = [Hit::MISS.v; N];
+    }
+
+    /// Lane `lane`'s hit. One geometry, so primID is the triangle.
+    #[inline]
+    fn hit(&self, lane: usize) -> Hit {
+        let prim = self.hit.prim_id[lane];
+        let t = if prim == Hit::MISS.prim { Hit::MISS.t } else { self.ray.tfar[lane] };
+        Hit { t, prim, u: self.hit.u[lane], v: self.hit.v[lane] }
+    }
+}
+
 /// Whether any ray leaves a triangle, so that the query needs the filter that rejects it.
 #[inline]
 fn leaving(rays: &[Ray]) -> bool {
@@ -141,8 +163,8 @@ fn tfar(tmax: f32) -> f32 {
 impl EmbreeBackend {
     /// One packet of N (1, 4, 8 or 16) closest-hit queries: the raw call behind `intersect`,
     /// public for the ABI test and the width benchmarks. The lanes go to Embree as they are (no
-    /// open-interval mapping); set `hit.geom_id` to INVALID_ID first. `leaving`: each lane's
-    /// `id` is the triangle its ray leaves, on which no hit is taken.
+    /// open-interval mapping, no filter for the lanes' own triangles); set `hit.geom_id` to
+    /// INVALID_ID first.
     #[inline]
     pub fn intersect_packet<const N: usize>(
         &self,
@@ -150,13 +172,12 @@ impl EmbreeBackend {
         valid: &ValidMask<N>,
         packet: &mut RayHitPacket<N>,
         coherence: Coherence,
-        leaving: bool,
     ) {
-        self.scene.intersect(valid, packet, context, query_flags(coherence), leaving);
+        self.scene.intersect(valid, packet, context, query_flags(coherence), false);
     }
 
     /// One packet of N occlusion queries; occluded lanes come back with `tfar == -inf`.
-    /// `leaving` as in `intersect_packet`.
+    /// `leaving`: each lane's `id` is the triangle its ray leaves, which does not occlude it.
     #[inline]
     pub fn occluded_packet<const N: usize>(&self, context: &mut QueryContext, valid: &ValidMask<N>, packet: &mut RayPacket<N>, leaving: bool) {
         self.scene.occluded(valid, packet, context, leaving);
@@ -170,21 +191,29 @@ impl EmbreeBackend {
         let full = ValidMask::first(N);
         for (rays, hits) in rays.chunks(N).zip(hits.chunks_mut(N)) {
             packet.ray.set(rays, self.robust);
-            // Embree writes the hit fields only on a hit, so a miss reads back as Hit::MISS
-            // without a branch (misses are frequent and unpredictable). One geometry, so
-            // primID is the triangle.
-            packet.hit.geom_id = [INVALID_ID; N];
-            packet.hit.prim_id = [Hit::MISS.prim; N];
-            packet.hit.u = [Hit::MISS.u; N];
-            packet.hit.v = [Hit::MISS.v; N];
+            packet.clear_hits();
             let valid = if rays.len() == N { &full } else { &ValidMask::first(rays.len()) };
-            self.intersect_packet(&mut context, valid, &mut packet, coherence, leaving(rays));
-            for (lane, hit) in hits.iter_mut().enumerate() {
-                let prim = packet.hit.prim_id[lane];
-                let t = if prim == Hit::MISS.prim { Hit::MISS.t } else { packet.ray.tfar[lane] };
-                *hit = Hit { t, prim, u: packet.hit.u[lane], v: packet.hit.v[lane] };
+            self.intersect_packet(&mut context, valid, &mut packet, coherence);
+            for (lane, (ray, hit)) in rays.iter().zip(hits.iter_mut()).enumerate() {
+                *hit = packet.hit(lane);
+                if hit.prim == ray.origin && hit.is_hit() {
+                    *hit = self.without_own_triangle(ray);
+                }
             }
         }
+    }
+
+    /// The closest hit of a ray that hit the triangle it leaves (`Backend`'s rule), traced
+    /// again with the filter that rejects that triangle. Self-hits are rare, so this is
+    /// cheaper than the filter on every query, which runs on every candidate hit with the
+    /// whole packet (+15% render time on the common scene; docs/PERFORMANCE.md).
+    #[cold]
+    fn without_own_triangle(&self, ray: &Ray) -> Hit {
+        let mut packet = RayHitPacket { ray: RayLanes::<1>::EMPTY, hit: HitLanes::EMPTY };
+        packet.ray.set(std::slice::from_ref(ray), self.robust);
+        packet.clear_hits();
+        self.scene.intersect(&ValidMask::first(1), &mut packet, &mut QueryContext::default(), ffi::QUERY_FLAG_INCOHERENT, true);
+        packet.hit(0)
     }
 
     /// `Backend::occluded` at packet width N.
