@@ -10,6 +10,11 @@
 //! `tnear = next_up(tmin)`, at least the smallest normal float (DAZ reads a subnormal as 0);
 //! that is the open interval exactly. Embree requires `tmin >= 0`.
 //!
+//! A ray never hits its `origin` triangle (`Backend`'s rule): the triangle goes in the lane's
+//! `id`, where an argument filter rejects it. Occlusion queries of rays that leave a triangle
+//! run with the filter; a closest hit runs without, and is traced again with it only if it
+//! found the ray's own triangle.
+//!
 //! embree4-rs is not used: its device and scene handles are private (so no error callback, no
 //! device properties, no packets), its `Device::try_new` passes an unterminated config string,
 //! its every call polls `rtcGetDeviceError` through an enum that 4.3+ can overflow, and its
@@ -118,8 +123,35 @@ impl<const N: usize> RayLanes<N> {
             (self.dir_x[lane], self.dir_y[lane], self.dir_z[lane]) = (ray.dir.x, ray.dir.y, ray.dir.z);
             self.tnear[lane] = if closed_start { ray.tmin.next_up().max(f32::MIN_POSITIVE) } else { ray.tmin };
             self.tfar[lane] = tfar(ray.tmax);
+            self.id[lane] = ray.origin;
         }
     }
+}
+
+impl<const N: usize> RayHitPacket<N> {
+    /// Embree writes the hit fields only on a hit, so a miss reads back as Hit::MISS without
+    /// a branch (misses are frequent and unpredictable).
+    #[inline]
+    fn clear_hits(&mut self) {
+        self.hit.geom_id = [INVALID_ID; N];
+        self.hit.prim_id = [Hit::MISS.prim; N];
+        self.hit.u = [Hit::MISS.u; N];
+        self.hit.v = [Hit::MISS.v; N];
+    }
+
+    /// Lane `lane`'s hit. One geometry, so primID is the triangle.
+    #[inline]
+    fn hit(&self, lane: usize) -> Hit {
+        let prim = self.hit.prim_id[lane];
+        let t = if prim == Hit::MISS.prim { Hit::MISS.t } else { self.ray.tfar[lane] };
+        Hit { t, prim, u: self.hit.u[lane], v: self.hit.v[lane] }
+    }
+}
+
+/// Whether any ray leaves a triangle, so that the query needs the filter that rejects it.
+#[inline]
+fn leaving(rays: &[Ray]) -> bool {
+    rays.iter().any(|r| r.origin != Ray::NO_ORIGIN)
 }
 
 /// Where Embree's segment ends for our open one (see the module docs).
@@ -131,7 +163,8 @@ fn tfar(tmax: f32) -> f32 {
 impl EmbreeBackend {
     /// One packet of N (1, 4, 8 or 16) closest-hit queries: the raw call behind `intersect`,
     /// public for the ABI test and the width benchmarks. The lanes go to Embree as they are (no
-    /// open-interval mapping); set `hit.geom_id` to INVALID_ID first.
+    /// open-interval mapping, no filter for the lanes' own triangles); set `hit.geom_id` to
+    /// INVALID_ID first.
     #[inline]
     pub fn intersect_packet<const N: usize>(
         &self,
@@ -140,13 +173,14 @@ impl EmbreeBackend {
         packet: &mut RayHitPacket<N>,
         coherence: Coherence,
     ) {
-        self.scene.intersect(valid, packet, context, query_flags(coherence));
+        self.scene.intersect(valid, packet, context, query_flags(coherence), false);
     }
 
     /// One packet of N occlusion queries; occluded lanes come back with `tfar == -inf`.
+    /// `leaving`: each lane's `id` is the triangle its ray leaves, which does not occlude it.
     #[inline]
-    pub fn occluded_packet<const N: usize>(&self, context: &mut QueryContext, valid: &ValidMask<N>, packet: &mut RayPacket<N>) {
-        self.scene.occluded(valid, packet, context);
+    pub fn occluded_packet<const N: usize>(&self, context: &mut QueryContext, valid: &ValidMask<N>, packet: &mut RayPacket<N>, leaving: bool) {
+        self.scene.occluded(valid, packet, context, leaving);
     }
 
     /// `Backend::intersect` at packet width N; consecutive rays share a packet.
@@ -157,21 +191,29 @@ impl EmbreeBackend {
         let full = ValidMask::first(N);
         for (rays, hits) in rays.chunks(N).zip(hits.chunks_mut(N)) {
             packet.ray.set(rays, self.robust);
-            // Embree writes the hit fields only on a hit, so a miss reads back as Hit::MISS
-            // without a branch (misses are frequent and unpredictable). One geometry, so
-            // primID is the triangle.
-            packet.hit.geom_id = [INVALID_ID; N];
-            packet.hit.prim_id = [Hit::MISS.prim; N];
-            packet.hit.u = [Hit::MISS.u; N];
-            packet.hit.v = [Hit::MISS.v; N];
+            packet.clear_hits();
             let valid = if rays.len() == N { &full } else { &ValidMask::first(rays.len()) };
             self.intersect_packet(&mut context, valid, &mut packet, coherence);
-            for (lane, hit) in hits.iter_mut().enumerate() {
-                let prim = packet.hit.prim_id[lane];
-                let t = if prim == Hit::MISS.prim { Hit::MISS.t } else { packet.ray.tfar[lane] };
-                *hit = Hit { t, prim, u: packet.hit.u[lane], v: packet.hit.v[lane] };
+            for (lane, (ray, hit)) in rays.iter().zip(hits.iter_mut()).enumerate() {
+                *hit = packet.hit(lane);
+                if hit.prim == ray.origin && hit.is_hit() {
+                    *hit = self.without_own_triangle(ray);
+                }
             }
         }
+    }
+
+    /// The closest hit of a ray that hit the triangle it leaves (`Backend`'s rule), traced
+    /// again with the filter that rejects that triangle. Self-hits are rare, so this is
+    /// cheaper than the filter on every query, which runs on every candidate hit with the
+    /// whole packet (+15% render time on the common scene; docs/PERFORMANCE.md).
+    #[cold]
+    fn without_own_triangle(&self, ray: &Ray) -> Hit {
+        let mut packet = RayHitPacket { ray: RayLanes::<1>::EMPTY, hit: HitLanes::EMPTY };
+        packet.ray.set(std::slice::from_ref(ray), self.robust);
+        packet.clear_hits();
+        self.scene.intersect(&ValidMask::first(1), &mut packet, &mut QueryContext::default(), ffi::QUERY_FLAG_INCOHERENT, true);
+        packet.hit(0)
     }
 
     /// `Backend::occluded` at packet width N.
@@ -184,7 +226,7 @@ impl EmbreeBackend {
             packet.0.set(rays, self.robust);
             let ends = packet.0.tfar;
             let valid = if rays.len() == N { &full } else { &ValidMask::first(rays.len()) };
-            self.occluded_packet(&mut context, valid, &mut packet);
+            self.occluded_packet(&mut context, valid, &mut packet, leaving(rays));
             for ((out, end), set) in occluded.iter_mut().zip(packet.0.tfar).zip(ends) {
                 // Embree writes -inf into tfar on occlusion and leaves it alone otherwise, so any
                 // change means occluded (comparing bits keeps NaN and -inf inputs unoccluded).
