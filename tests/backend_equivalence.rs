@@ -301,15 +301,6 @@ fn scene(rel: &str) -> Scene {
 
 #[test]
 fn backends_agree_ray_by_ray() {
-    // On one worker thread. With two, these query sets corrupted a rayon job in 20–40% of runs
-    // on this project's AMD EPYC machines (a lost job: a deadlock, or rayon's "entered
-    // unreachable code"), in the Cornell box's phase as in the slivers'; with one, in none of
-    // 10. The cause is not found: it is the first item of the closing note's open bugs.
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
-    pool.install(agree_ray_by_ray);
-}
-
-fn agree_ray_by_ray() {
     for rel in ["cornell-box/cornell-box.obj", "displaced-sphere/displaced-sphere.obj"] {
         let s = scene(rel);
         let centre = 0.5 * (s.bounds.0 + s.bounds.1);

@@ -36,6 +36,8 @@ const INCOHERENT_WIDTH: usize = 8;
 pub struct EmbreeBackend {
     scene: ffi::Scene,
     robust: bool,
+    /// The kernels trace 16-wide packets natively (AVX-512); see `Backend::occluded` below.
+    native16: bool,
     description: String,
 }
 
@@ -53,8 +55,9 @@ pub fn build(mesh: &Mesh, options: BuildOptions) -> Result<EmbreeBackend, Error>
     };
     let flags = if options.robust { sys::RTCSceneFlags::ROBUST } else { sys::RTCSceneFlags::NONE };
     let description = format!("embree {} ({}), quality {name}, robust {}", version(&device), isa(&device), if options.robust { "on" } else { "off" });
+    let native16 = device.property(sys::RTCDeviceProperty::NATIVE_RAY16_SUPPORTED) != 0;
     let scene = ffi::Scene::new(device, mesh.positions, mesh.indices, quality, flags)?;
-    Ok(EmbreeBackend { scene, robust: options.robust, description })
+    Ok(EmbreeBackend { scene, robust: options.robust, native16, description })
 }
 
 /// The library's version and the ISA its kernels run, e.g. "Embree 4.4.0, AVX512 kernels".
@@ -246,7 +249,15 @@ impl Backend for EmbreeBackend {
     }
 
     fn occluded(&self, rays: &[Ray], occluded: &mut [bool]) {
-        self.occluded_n::<16>(rays, occluded);
+        // 8-wide where the kernels are not 16-wide: on an AMD EPYC with AVX2 kernels, Embree
+        // 4.4's emulated rtcOccluded16, called from two threads, lost a rayon job in 20–40% of
+        // runs of tests/backend_equivalence.rs (a deadlock, or rayon's "entered unreachable
+        // code"); with 8-wide (native) or 1-wide queries, in none of 14 and 26.
+        if self.native16 {
+            self.occluded_n::<16>(rays, occluded);
+        } else {
+            self.occluded_n::<8>(rays, occluded);
+        }
     }
 
     fn describe(&self) -> String {
