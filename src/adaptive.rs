@@ -267,7 +267,7 @@ pub fn plan(film: &Accumulator, settings: &Adaptive, spp: u32, budget: Option<Bu
     Some(Plan { counts, shares, converged: open.iter().filter(|&&o| !o).count() })
 }
 
-/// Shares `budget` samples among the `open` pixels so as to lower the image's relMSE the most
+/// Shares `budget` rays' worth of samples among the `open` pixels so as to lower the image's relMSE the most
 /// for the time they take. A pixel whose samples have relative standard deviation `r` and cost
 /// `c` each (its rays per sample) adds `r²/n` to the relMSE and `c·n` to the time; for a fixed
 /// time the sum is least with `n ∝ r/√c` (Lagrange; Neyman allocation with costs), against `n
@@ -288,28 +288,42 @@ fn relmse_optimal(film: &Accumulator, deviation: &[f64], open: &[bool], spp: u32
     use rayon::prelude::*;
     let finite: Vec<f64> = deviation.iter().zip(open).filter(|&(r, &o)| o && r.is_finite()).map(|(&r, _)| r).collect();
     let mean = finite.iter().sum::<f64>() / finite.len().max(1) as f64;
-    // Per open pixel: index, clamped r/√c, samples so far, most and least it may take, cost.
-    let pixels: Vec<(usize, f64, f64, f64, f64, f64)> = (0..film.pixels.len())
+    struct Candidate {
+        index: usize,
+        /// `r/√c`, clamped.
+        deviation: f64,
+        count: f64,
+        most: f64,
+        least: f64,
+        /// Rays per sample.
+        cost: f64,
+    }
+    let mut pixels: Vec<Candidate> = (0..film.pixels.len())
         .filter(|&i| open[i])
         .map(|i| {
             let (p, r) = (&film.pixels[i], deviation[i]);
-            let r = if r.is_finite() { r.clamp(mean / ALLOCATION_RANGE, mean * ALLOCATION_RANGE) } else { mean * ALLOCATION_RANGE };
             let n = p.count();
-            let most = if doubling { n.min(spp - n) } else { spp - n };
-            (i, r, n as f64, most as f64, least.map_or(0, |l| l[i]) as f64, p.rays as f64 / n.max(1) as f64)
+            Candidate {
+                index: i,
+                deviation: if r.is_finite() { r.clamp(mean / ALLOCATION_RANGE, mean * ALLOCATION_RANGE) } else { mean * ALLOCATION_RANGE },
+                count: n as f64,
+                most: if doubling { n.min(spp - n) } else { spp - n } as f64,
+                least: least.map_or(0, |l| l[i]) as f64,
+                cost: p.rays as f64 / n.max(1) as f64,
+            }
         })
         .collect();
     // Least counts the budget cannot pay for shrink alike, to one sample at least.
-    let forced = pixels.iter().map(|p| p.4 * p.5).sum::<f64>();
-    let scale = if forced > budget { budget / forced } else { 1.0 };
-    let pixels: Vec<_> =
-        pixels.into_iter().map(|(i, r, n, most, least, cost)| (i, r, n, most, (least * scale).floor().max(least.min(1.0)), cost)).collect();
-    let share = |alpha: f64, &(_, r, n, most, least, _): &(usize, f64, f64, f64, f64, f64)| (alpha * r - n).clamp(0.0, most).floor().max(least);
+    let forced = pixels.iter().map(|p| p.least * p.cost).sum::<f64>();
+    if forced > budget {
+        pixels.iter_mut().for_each(|p| p.least = (p.least * budget / forced).floor().max(p.least.min(1.0)));
+    }
+    let share = |alpha: f64, p: &Candidate| (alpha * p.deviation - p.count).clamp(0.0, p.most).floor().max(p.least);
     // Runs once per bisection step over every pixel: in parallel, allocating nothing.
-    let cost = |alpha: f64| pixels.par_iter().map(|p| share(alpha, p) * p.5).sum::<f64>();
+    let cost = |alpha: f64| pixels.par_iter().map(|p| share(alpha, p) * p.cost).sum::<f64>();
     // Bracket α from the guess that every pixel takes α·r/√c in all, then halve the bracket
     // until it is within 10^-4 of α: finer changes a share by less than a sample.
-    let (spent, weighed) = pixels.iter().fold((0.0, 0.0), |(s, w), p| (s + p.2 * p.5, w + p.1 * p.5));
+    let (spent, weighed) = pixels.iter().fold((0.0, 0.0), |(s, w), p| (s + p.count * p.cost, w + p.deviation * p.cost));
     let guess = if weighed > 0.0 { (spent + budget) / weighed } else { 1.0 };
     let (mut lo, mut hi) = (0.0, guess.max(f64::MIN_POSITIVE));
     if cost(0.0) >= budget {
@@ -329,7 +343,7 @@ fn relmse_optimal(film: &Accumulator, deviation: &[f64], open: &[bool], spp: u32
     }
     let mut shares = vec![0; film.pixels.len()];
     for p in &pixels {
-        shares[p.0] = share(lo, p) as u32;
+        shares[p.index] = share(lo, p) as u32;
     }
     shares
 }

@@ -241,8 +241,9 @@ fn mean_spp(film: &Film) -> f64 {
 fn measure(variant: &Variant, budgets: &Budgets, reference: &[Vec3A]) -> Result<Vec<Row>, Error> {
     let job = &variant.job;
     let backend = build_backend(&variant.options, job)?;
-    let mut film =
-        Accumulator::with_features(job.camera.width, job.camera.height, job.settings.features).with_exponent(job.scene.lights.sum_exponent());
+    let fresh =
+        || Accumulator::with_features(job.camera.width, job.camera.height, job.settings.features).with_exponent(job.scene.lights.sum_exponent());
+    let mut film = fresh();
     let mut seconds = 0.0;
     let list: Vec<f64> = match budgets {
         Budgets::Spp(list) => list.iter().map(|&n| n as f64).collect(),
@@ -257,8 +258,7 @@ fn measure(variant: &Variant, budgets: &Budgets, reference: &[Vec3A]) -> Result<
         // An adaptive render's pixels are done when it ends (their weights spent), so each
         // budget is rendered afresh; uniform renders go on from the last one.
         if job.settings.adaptive.is_some() {
-            film =
-                Accumulator::with_features(job.camera.width, job.camera.height, job.settings.features).with_exponent(job.scene.lights.sum_exponent());
+            film = fresh();
             seconds = 0.0;
         }
         let settings = match (budgets, &job.settings.adaptive) {
