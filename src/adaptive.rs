@@ -215,9 +215,6 @@ pub fn plan(film: &Accumulator, settings: &Adaptive, spp: u32, budget: Option<Bu
     let (counts, planned) = match budget {
         None => (needs.iter().zip(&film.pixels).map(|(&m, p)| m.min(p.count())).collect::<Vec<u32>>(), needs.clone()),
         Some(budget) => {
-            // What the whole budget left gives each pixel, and this pass's part of it.
-            let extra = relmse_optimal(film, &estimates.deviation, &open, spp, budget.total, false, None);
-            let planned: Vec<u32> = needs.iter().zip(&extra).map(|(&m, &e)| m.min(e.max(1))).collect();
             if budget.is_last() {
                 // Every open pixel's last pass: what the budget gives it, but at least one
                 // sample, so that no weight is left unspent, and as many as keep its samples'
@@ -241,6 +238,9 @@ pub fn plan(film: &Accumulator, settings: &Adaptive, spp: u32, budget: Option<Bu
                 let shares = counts.iter().map(|_| Share::Rest).collect();
                 return Some(Plan { converged: open.iter().filter(|&&o| !o).count(), counts, shares });
             }
+            // What the whole budget left gives each pixel, and this pass's part of it.
+            let extra = relmse_optimal(film, &estimates.deviation, &open, spp, budget.total, false, None);
+            let planned: Vec<u32> = needs.iter().zip(&extra).map(|(&m, &e)| m.min(e.max(1))).collect();
             let pass = relmse_optimal(film, &estimates.deviation, &open, spp, budget.pass, true, None);
             (pass.iter().zip(&planned).map(|(&c, &m)| c.min(m)).collect(), planned)
         }
