@@ -6,7 +6,7 @@ pub(crate) mod wavefront;
 use crate::accel::Backend;
 use crate::adaptive::{self, Adaptive};
 use crate::camera::Camera;
-use crate::film::{Accumulator, FeatureSums, Film, PixelSums, Share};
+use crate::film::{Accumulator, FeatureSums, Film, PassWeights, PixelSums, Share};
 use crate::sampler::Sampler;
 use crate::scene::Scene;
 use rayon::prelude::*;
@@ -156,8 +156,7 @@ pub fn render_observed(
     let (w, h) = (camera.width, camera.height);
     let tiles_x = w.div_ceil(TILE);
     let tiles: Vec<(u32, u32)> = (0..tiles_x * h.div_ceil(TILE)).map(|t| ((t % tiles_x) * TILE, (t / tiles_x) * TILE)).collect();
-    let waves: Vec<Mutex<Wavefront>> =
-        (0..pool.current_num_threads()).map(|_| Mutex::new(Wavefront::new(scene, camera, backend, settings))).collect();
+    let workers: Vec<Mutex<Worker>> = (0..pool.current_num_threads()).map(|_| Mutex::new(Worker::new(scene, camera, backend, settings))).collect();
     assert_eq!((film.width, film.height), (w, h), "the film must have the camera's size");
     assert!(settings.adaptive.is_none() || film.pixels.iter().all(|p| p.count() == 0), "adaptive renders start afresh");
     let mut stats = RenderStats::default();
@@ -168,39 +167,41 @@ pub fn render_observed(
         let non_finite = AtomicU64::new(0);
         let pass_samples: u64 = counts.iter().map(|&c| c as u64).sum();
         let jobs = jobs(&tiles, w, h, &counts, pass_samples / (JOBS_PER_THREAD * pool.current_num_threads() as u64));
-        let (film_ref, counts_ref) = (&film, &counts);
-        let results: Vec<Vec<(u32, PixelSums, Option<FeatureSums>)>> = pool.install(|| {
+        let mut targets = job_targets(&jobs, w, &mut film, shares.as_deref());
+        let counts_ref = &counts;
+        pool.install(|| {
             jobs.par_iter()
+                .zip(targets.par_iter_mut())
                 // One job at a time, so an idle thread can always steal the next one.
                 .with_max_len(1)
-                .map(|pixels| {
+                .for_each(|(pixels, targets)| {
+                    // Each worker keeps its buffers from job to job: allocating them afresh per
+                    // job cost a regrowth of every buffer and, per pass, page faults for a copy
+                    // of the whole film (a tenth of a render's time).
+                    let mut worker = workers[rayon::current_thread_index().unwrap_or(0)].lock().unwrap_or_else(|e| e.into_inner());
+                    let Worker { wave, sums, features, counts } = &mut *worker;
                     let index = |&(x, y): &(u32, u32)| (y * w + x) as usize;
-                    let mut sums: Vec<PixelSums> = pixels.iter().map(|p| film_ref.pixels[index(p)]).collect();
-                    let mut features: Vec<FeatureSums> =
-                        film_ref.features.as_ref().map_or_else(Vec::new, |f| pixels.iter().map(|p| f[index(p)]).collect());
-                    let job_counts: Vec<u32> = pixels.iter().map(|p| counts_ref[index(p)]).collect();
-                    // Each worker keeps its wavefront's buffers from job to job: allocating
-                    // them afresh per tile cost about 100 page faults and a regrowth of every buffer.
-                    let mut wave = waves[rayon::current_thread_index().unwrap_or(0)].lock().unwrap_or_else(|e| e.into_inner());
-                    let tile = render_tile_for_cpu(&mut wave, pixels, &mut sums, &mut features, &job_counts);
+                    sums.clear();
+                    sums.extend(targets.iter().map(|t| *t.sums));
+                    features.clear();
+                    features.extend(targets.iter().filter_map(|t| t.features.as_deref().copied()));
+                    counts.clear();
+                    counts.extend(pixels.iter().map(|p| counts_ref[index(p)]));
+                    let tile = render_tile_for_cpu(wave, pixels, sums, features, counts);
                     rays.fetch_add(tile.rays, Ordering::Relaxed);
                     non_finite.fetch_add(tile.non_finite, Ordering::Relaxed);
-                    progress(Progress::Samples(job_counts.iter().map(|&c| c as u64).sum()));
-                    let mut features = features.into_iter();
-                    pixels.iter().zip(sums).map(|(&(x, y), s)| (y * w + x, s, features.next())).collect()
+                    progress(Progress::Samples(counts.iter().map(|&c| c as u64).sum()));
+                    for ((target, new), &count) in targets.iter_mut().zip(sums.iter()).zip(counts.iter()) {
+                        if let Some((weights, share)) = &mut target.weights {
+                            weights.add_pass(*share, count, new.samples.sum_since(&target.sums.samples));
+                        }
+                        *target.sums = *new;
+                    }
+                    for (target, new) in targets.iter_mut().filter_map(|t| t.features.as_mut()).zip(features.iter()) {
+                        **target = *new;
+                    }
                 })
-                .collect()
         });
-        for (index, sums, features) in results.into_iter().flatten() {
-            let index = index as usize;
-            if let (Some(weights), Some(shares)) = (film.weights.as_mut(), &shares) {
-                weights[index].add_pass(shares[index], counts[index], sums.samples.sum_since(&film.pixels[index].samples));
-            }
-            film.pixels[index] = sums;
-            if let (Some(all), Some(f)) = (film.features.as_mut(), features) {
-                all[index] = f;
-            }
-        }
         let (seconds, pass_rays) = (pass_start.elapsed().as_secs_f64(), rays.into_inner());
         rate = Some(Rate { sample: seconds / pass_samples.max(1) as f64, ray: seconds / pass_rays.max(1) as f64 });
         stats.samples += pass_samples;
@@ -252,6 +253,53 @@ fn jobs(tiles: &[(u32, u32)], w: u32, h: u32, counts: &[u32], most: u64) -> Vec<
         }
     }
     jobs
+}
+
+/// What one pixel of a job updates: its sums, its feature sums (feature renders) and, in
+/// adaptive renders once weighted, its pass weights with the share this pass carries.
+struct Target<'a> {
+    sums: &'a mut PixelSums,
+    features: Option<&'a mut FeatureSums>,
+    weights: Option<(&'a mut PassWeights, Share)>,
+}
+
+/// Each job's pixels of `film`, in the job's order, borrowed apart so that workers update
+/// them in place: `jobs` puts each pixel in at most one job.
+fn job_targets<'a>(jobs: &[Vec<(u32, u32)>], w: u32, film: &'a mut Accumulator, shares: Option<&[Share]>) -> Vec<Vec<Target<'a>>> {
+    const NONE: (u32, u32) = (u32::MAX, u32::MAX);
+    let mut place = vec![NONE; film.pixels.len()];
+    for (j, job) in jobs.iter().enumerate() {
+        for (slot, &(x, y)) in job.iter().enumerate() {
+            place[(y * w + x) as usize] = (j as u32, slot as u32);
+        }
+    }
+    let mut targets: Vec<Vec<Option<Target>>> = jobs.iter().map(|job| (0..job.len()).map(|_| None).collect()).collect();
+    let mut features = film.features.as_mut().map(|f| f.iter_mut());
+    let mut weights = film.weights.as_mut().map(|w| w.iter_mut());
+    for (i, sums) in film.pixels.iter_mut().enumerate() {
+        let features = features.as_mut().and_then(Iterator::next);
+        let weights = weights.as_mut().and_then(Iterator::next);
+        let (j, slot) = place[i];
+        if (j, slot) != NONE {
+            let weights = weights.zip(shares.map(|s| s[i]));
+            targets[j as usize][slot as usize] = Some(Target { sums, features, weights });
+        }
+    }
+    targets.into_iter().map(|job| job.into_iter().map(|t| t.expect("every pixel of a job is in the film")).collect()).collect()
+}
+
+/// A worker thread's wavefront and job buffers, kept from job to job.
+struct Worker<'a> {
+    wave: Wavefront<'a>,
+    sums: Vec<PixelSums>,
+    features: Vec<FeatureSums>,
+    counts: Vec<u32>,
+}
+
+impl<'a> Worker<'a> {
+    fn new(scene: &'a Scene, camera: &'a Camera, backend: &'a dyn Backend, settings: &'a RenderSettings) -> Self {
+        Worker { wave: Wavefront::new(scene, camera, backend, settings), sums: Vec::new(), features: Vec::new(), counts: Vec::new() }
+    }
 }
 
 /// The next pass: the samples each pixel takes (0: none) and, in adaptive renders once their
