@@ -19,16 +19,29 @@ pub enum DenoiseQuality {
     High,
 }
 
-/// Seconds OIDN is expected to take on `megapixels`, for `--time`: measured on 2 cores
-/// (AVX-512) with albedo and normal, prefiltering included for `high`, rounded up.
-/// `megapixels` is the image's; the mirrored border is counted in the rates.
+/// Seconds OIDN is expected to take on `megapixels`, for `--time`: measured on 2 cores with
+/// albedo and normal, prefiltering included for `high`, rounded up, for the instruction set
+/// OIDN's CPU kernels will use (they are 2–3× faster with AVX-512). `megapixels` is the
+/// image's; the mirrored border is counted in the rates.
 pub fn estimated_seconds(quality: DenoiseQuality, megapixels: f64) -> f64 {
+    let rates = if avx512() { &AVX512 } else { &AVX2 };
     let per_megapixel = match quality {
-        DenoiseQuality::Fast => FAST_SECONDS_PER_MP,
-        DenoiseQuality::Balanced => BALANCED_SECONDS_PER_MP,
-        DenoiseQuality::High => HIGH_SECONDS_PER_MP,
+        DenoiseQuality::Fast => rates.per_megapixel[0],
+        DenoiseQuality::Balanced => rates.per_megapixel[1],
+        DenoiseQuality::High => rates.per_megapixel[2],
     };
-    STARTUP_SECONDS + per_megapixel * megapixels
+    rates.startup + per_megapixel * megapixels
+}
+
+/// Whether OIDN's CPU device runs its AVX-512 kernels (it needs these four extensions).
+fn avx512() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    return is_x86_feature_detected!("avx512f")
+        && is_x86_feature_detected!("avx512bw")
+        && is_x86_feature_detected!("avx512dq")
+        && is_x86_feature_detected!("avx512vl");
+    #[cfg(not(target_arch = "x86_64"))]
+    false
 }
 
 /// The denoised radiance of `film`, which must carry features (`Film::features`).
@@ -141,13 +154,21 @@ pub fn denoise(_: &Film, _: DenoiseQuality) -> Result<Vec<Vec3A>, Error> {
     available().map(|()| unreachable!("available() refuses builds without oidn"))
 }
 
-// Measured with `fastpt --denoise` on the Cornell box at 1920×1080 (2 threads, AVX-512,
-// beside lowest-priority builds), mirrored border included: 1.83 s fast, 2.96 s balanced,
-// 13.7 s high (three filters), i.e. 0.88, 1.43 and 6.6 s per megapixel; rounded up.
-const STARTUP_SECONDS: f64 = 0.05;
-const FAST_SECONDS_PER_MP: f64 = 1.0;
-const BALANCED_SECONDS_PER_MP: f64 = 1.7;
-const HIGH_SECONDS_PER_MP: f64 = 7.5;
+/// OIDN's time on one instruction set: seconds to start, and per megapixel for `fast`,
+/// `balanced` and `high`.
+struct Rates {
+    startup: f64,
+    per_megapixel: [f64; 3],
+}
+
+// Measured with `fastpt --denoise` on the Cornell box at 512² and 1920×1080, 2 cores, mirrored
+// border included; rounded up, since an underestimate overruns the budget.
+// AVX-512 (Intel Xeon, 2026-12-15): 1.83, 2.96 and 13.7 s at 1080p (`high` runs three
+// filters), i.e. 0.88, 1.43 and 6.6 s per megapixel.
+const AVX512: Rates = Rates { startup: 0.05, per_megapixel: [1.0, 1.7, 7.5] };
+// AVX2 (AMD EPYC, 2026-12-20): 3.65, 6.1 and 31.9 s at 1080p, 0.51, 1.05 and 4.58 s at 512²:
+// 1.7, 2.8 and 15 s per megapixel after a start of 0.06, 0.32 and 0.63 s.
+const AVX2: Rates = Rates { startup: 0.3, per_megapixel: [2.0, 3.4, 17.5] };
 
 #[cfg(all(test, feature = "oidn"))]
 mod tests {

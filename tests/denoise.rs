@@ -104,15 +104,16 @@ fn a_time_budget_leaves_the_denoiser_its_estimated_time() {
     let scene = scene_path("cornell-box/cornell-box.obj");
     let desc = fastpt::scene::load(&scene).unwrap();
     let time = |flags: &[&str]| {
-        let argv = [&["fastpt", scene.to_str().unwrap(), "--width", "1000", "--height", "1000", "--time", "10"][..], flags].concat();
+        let argv = [&["fastpt", scene.to_str().unwrap(), "--width", "1000", "--height", "1000", "--time", "60"][..], flags].concat();
         let options = fastpt::cli::Cli::try_parse_from(argv).unwrap().render;
         fastpt::cli::prepare(&options, &desc).map(|job| job.settings.time.unwrap())
     };
-    assert_eq!(time(&[]).unwrap(), 10.0);
-    let fast = 10.0 - time(&["--denoise", "--denoise-quality", "fast"]).unwrap();
-    let high = 10.0 - time(&["--denoise"]).unwrap();
+    assert_eq!(time(&[]).unwrap(), 60.0);
+    let fast = 60.0 - time(&["--denoise", "--denoise-quality", "fast"]).unwrap();
+    let high = 60.0 - time(&["--denoise"]).unwrap();
     assert!(fast > 0.0 && high > fast, "reserved {fast} s (fast) and {high} s (high)");
-    assert_eq!(high, fastpt::denoise::estimated_seconds(fastpt::denoise::DenoiseQuality::High, 1.0));
+    let estimate = fastpt::denoise::estimated_seconds(fastpt::denoise::DenoiseQuality::High, 1.0);
+    assert!((high - estimate).abs() < 1e-12, "reserved {high} s, estimated {estimate} s");
     let argv = ["fastpt", scene.to_str().unwrap(), "--time", "0.01", "--denoise"];
     let options = fastpt::cli::Cli::try_parse_from(argv).unwrap().render;
     let err = fastpt::cli::prepare(&options, &desc).err().expect("a budget too small for denoising is refused").to_string();
