@@ -3,11 +3,12 @@
 
 use super::{RenderSettings, Strategy};
 use crate::accel::{Backend, Coherence, Hit, Ray};
+use crate::bsdf::Bsdf;
 use crate::camera::Camera;
 use crate::geometry::Frame;
 use crate::sampler::{pixel_key, SampleStream};
 use crate::sampling::{balance_weight, Pdf};
-use crate::scene::Scene;
+use crate::scene::{Interaction, Scene};
 use glam::Vec3A;
 
 /// Random dimensions: 2 for the pixel jitter, then a fixed block per scattering vertex
@@ -208,24 +209,16 @@ impl<'a> Wavefront<'a> {
             if depth > settings.max_depth {
                 continue;
             }
-            if state.features_pending {
-                // Before roulette, which may end the path here. Only feature renders pay this.
-                let it = scene.interaction(hit, -ray.dir);
-                let bsdf = scene.materials[it.material as usize].bsdf(it.uv);
-                if depth == 1 {
-                    state.features.depth = hit.t;
-                }
-                if bsdf.lobes().has_smooth() {
-                    state.features.albedo = bsdf.albedo();
-                    state.features.normal = if it.ns.dot(ray.dir) > 0.0 { -it.ns } else { it.ns };
-                    state.features_pending = false;
-                }
-            }
             let stream = state.stream;
             if let Some(dim) = roulette {
                 let survival = state.throughput.max_element().min(MAX_ROULETTE_SURVIVAL);
                 #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-aware: a NaN survival ends the path.
                 if !(stream.get(dim) < survival) {
+                    if state.features_pending {
+                        // Only after a specular chain longer than rr_depth.
+                        let it = scene.interaction(hit, -ray.dir);
+                        record_features(state, depth, hit, ray, &it, &scene.materials[it.material as usize].bsdf(it.uv));
+                    }
                     continue;
                 }
                 state.throughput /= survival;
@@ -238,6 +231,9 @@ impl<'a> Wavefront<'a> {
             let frame = Frame::from_normal(it.ns);
             let wo = frame.to_local(wo_world);
             let bsdf = scene.materials[it.material as usize].bsdf(it.uv);
+            if state.features_pending {
+                record_features(state, depth, hit, ray, &it, &bsdf);
+            }
             let origins = it.p.origins(ng);
 
             if bsdf.lobes().has_smooth() {
@@ -297,6 +293,21 @@ impl<'a> Wavefront<'a> {
                 self.paths[self.shadow_paths[j] as usize].radiance += self.shadow_values[j];
             }
         }
+    }
+}
+
+/// Records what the denoiser's features see at the vertex `it` a path reached at `depth`:
+/// the camera ray's distance, and the albedo and normal of the first vertex with a smooth
+/// (non-delta) lobe.
+#[inline(always)]
+fn record_features(state: &mut PathState, depth: u32, hit: &Hit, ray: &Ray, it: &Interaction, bsdf: &Bsdf) {
+    if depth == 1 {
+        state.features.depth = hit.t;
+    }
+    if bsdf.lobes().has_smooth() {
+        state.features.albedo = bsdf.albedo();
+        state.features.normal = if it.ns.dot(ray.dir) > 0.0 { -it.ns } else { it.ns };
+        state.features_pending = false;
     }
 }
 
