@@ -29,6 +29,7 @@ use crate::geometry::ErrPoint;
 use crate::light::{Light, LightCollection, LightSelect};
 use crate::material::Material;
 use glam::{Vec2, Vec3A};
+use rayon::prelude::*;
 
 /// See `Scene::precision_warning`.
 pub const FAR_LIMIT: f32 = 1000.0;
@@ -75,6 +76,34 @@ pub struct ExtraLights {
     pub environment: Option<Vec3A>,
 }
 
+/// Whether each triangle of `desc` repeats the corners of an earlier one with positive area:
+/// by position, not index, since exporters repeat vertices; -0.0 and 0.0 are one corner.
+/// Sorting the corner sets finds them in parallel, where a hash set of them took 0.4 s of a
+/// 1.3M-triangle load.
+fn duplicates(desc: &SceneDesc) -> Vec<bool> {
+    let mut corners: Vec<([[u32; 3]; 3], u32)> = desc
+        .triangles
+        .par_iter()
+        .enumerate()
+        .filter_map(|(i, tri)| {
+            let p = tri.map(|i| desc.positions[i as usize]);
+            let area = 0.5 * (p[1] - p[0]).cross(p[2] - p[0]).length();
+            let mut corners = p.map(|v| (v + Vec3A::ZERO).to_array().map(f32::to_bits));
+            corners.sort_unstable();
+            (area > 0.0 && area.is_finite()).then_some((corners, i as u32))
+        })
+        .collect();
+    // Equal corner sets end up adjacent, the earliest triangle first.
+    corners.par_sort_unstable();
+    let mut duplicate = vec![false; desc.triangles.len()];
+    for pair in corners.windows(2) {
+        if pair[0].0 == pair[1].0 {
+            duplicate[pair[1].1 as usize] = true;
+        }
+    }
+    duplicate
+}
+
 impl Scene {
     pub fn compile(desc: &SceneDesc, extra: &ExtraLights, select: LightSelect) -> Scene {
         let mut materials: Vec<Material> = desc.materials.iter().map(Material::from_desc).collect();
@@ -85,19 +114,16 @@ impl Scene {
         let mut triangle_material = Vec::with_capacity(desc.triangles.len());
         let mut lights = Vec::new();
         let (mut lo, mut hi) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
-        let mut corners_seen = std::collections::HashSet::with_capacity(desc.triangles.len());
+        let duplicate = duplicates(desc);
         let mut duplicate_triangles = 0;
-        for (tri, &material) in desc.triangles.iter().zip(&desc.triangle_material) {
+        for ((i, tri), &material) in desc.triangles.iter().enumerate().zip(&desc.triangle_material) {
             let p = tri.map(|i| desc.positions[i as usize]);
             let cross = (p[1] - p[0]).cross(p[2] - p[0]);
             let area = 0.5 * cross.length();
             if !(area > 0.0 && area.is_finite()) {
                 continue;
             }
-            // By position, not index: exporters repeat vertices. -0.0 and 0.0 are one corner.
-            let mut corners = p.map(|v| (v + Vec3A::ZERO).to_array().map(f32::to_bits));
-            corners.sort_unstable();
-            if !corners_seen.insert(corners) {
+            if duplicate[i] {
                 duplicate_triangles += 1;
                 continue;
             }
@@ -216,5 +242,30 @@ impl Scene {
             None => Vec2::ZERO,
         };
         Interaction { p, ng, ns, uv, material: self.triangle_material[hit.prim as usize] }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn duplicates_are_later_triangles_with_an_earlier_ones_corners_and_positive_area() {
+        let positions = vec![Vec3A::ZERO, Vec3A::X, Vec3A::Y, Vec3A::new(-0.0, 0.0, 0.0), Vec3A::Z, Vec3A::new(2.0, 0.0, 0.0)];
+        // A; A in another order; B; A through -0.0; a collinear C twice.
+        let triangles = vec![[0, 1, 2], [2, 0, 1], [0, 1, 4], [3, 1, 2], [0, 1, 5], [5, 1, 0]];
+        let desc = SceneDesc {
+            obj_path: std::path::PathBuf::new(),
+            positions,
+            normals: None,
+            uvs: None,
+            triangle_material: vec![0; triangles.len()],
+            triangles,
+            materials: Vec::new(),
+            file: Default::default(),
+            file_path: None,
+            sources: Vec::new(),
+        };
+        assert_eq!(duplicates(&desc), [false, true, false, true, false, false]);
     }
 }
