@@ -86,11 +86,10 @@ fn duplicates(desc: &SceneDesc) -> Vec<bool> {
         .par_iter()
         .enumerate()
         .filter_map(|(i, tri)| {
-            let p = tri.map(|i| desc.positions[i as usize]);
-            let area = 0.5 * (p[1] - p[0]).cross(p[2] - p[0]).length();
+            let (p, ..) = with_area(desc, tri)?;
             let mut corners = p.map(|v| (v + Vec3A::ZERO).to_array().map(f32::to_bits));
             corners.sort_unstable();
-            (area > 0.0 && area.is_finite()).then_some((corners, i as u32))
+            Some((corners, i as u32))
         })
         .collect();
     // Equal corner sets end up adjacent, the earliest triangle first.
@@ -102,6 +101,16 @@ fn duplicates(desc: &SceneDesc) -> Vec<bool> {
         }
     }
     duplicate
+}
+
+/// Triangle `tri`'s corners, their cross product and its area, if the area is positive and
+/// finite: the triangles a scene keeps (`Scene::skipped_triangles`).
+#[inline]
+fn with_area(desc: &SceneDesc, tri: &[u32; 3]) -> Option<([Vec3A; 3], Vec3A, f32)> {
+    let p = tri.map(|i| desc.positions[i as usize]);
+    let cross = (p[1] - p[0]).cross(p[2] - p[0]);
+    let area = 0.5 * cross.length();
+    (area > 0.0 && area.is_finite()).then_some((p, cross, area))
 }
 
 impl Scene {
@@ -117,12 +126,9 @@ impl Scene {
         let duplicate = duplicates(desc);
         let mut duplicate_triangles = 0;
         for ((i, tri), &material) in desc.triangles.iter().enumerate().zip(&desc.triangle_material) {
-            let p = tri.map(|i| desc.positions[i as usize]);
-            let cross = (p[1] - p[0]).cross(p[2] - p[0]);
-            let area = 0.5 * cross.length();
-            if !(area > 0.0 && area.is_finite()) {
+            let Some((p, cross, area)) = with_area(desc, tri) else {
                 continue;
-            }
+            };
             if duplicate[i] {
                 duplicate_triangles += 1;
                 continue;
