@@ -14,7 +14,7 @@ use crate::scene::{self, DirLight, ExtraLights, PointLight, Scene, SceneDesc, Sp
 use clap::Parser;
 use glam::Vec3A;
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 #[derive(Parser, Debug, Clone)]
@@ -192,6 +192,11 @@ pub struct Options {
     /// Embree's robust (watertight, slower) traversal; the bvh backend is always watertight.
     #[arg(long)]
     pub robust: bool,
+    /// Where the parsed geometry of OBJ files of 4 MiB or more is cached, one entry per OBJ
+    /// path, used only while the OBJ and its MTLs are unchanged (a content hash); `none` parses
+    /// every time [default: $XDG_CACHE_HOME/fastpt, else ~/.cache/fastpt].
+    #[arg(long, value_name = "DIR")]
+    pub scene_cache: Option<PathBuf>,
     /// Print the version (with --verbose, also the backends').
     #[arg(short = 'V', long)]
     pub version: bool,
@@ -451,20 +456,41 @@ fn backend_versions() -> Vec<String> {
 /// Seconds spent loading (parsing and compiling) the scene and building its backend.
 struct Setup {
     load: f64,
+    /// Whether the load took its meshes from the scene cache.
+    cache_hit: bool,
     build: f64,
+}
+
+/// The scene cache `--scene-cache` names: `None` for `none`, or when no cache directory is known.
+pub fn scene_cache(options: &Options) -> Option<scene::SceneCache> {
+    let dir = match &options.scene_cache {
+        Some(dir) if dir.as_os_str() == "none" => None,
+        Some(dir) => Some(dir.clone()),
+        None => scene::SceneCache::default_dir(),
+    };
+    dir.map(|dir| scene::SceneCache { dir, min_bytes: scene::SceneCache::DEFAULT_MIN_BYTES })
+}
+
+/// `scene::load_cached` with `options`' cache; a cache that cannot be written is a warning.
+pub fn load_scene(options: &Options, path: &Path) -> Result<(scene::SceneDesc, bool), Error> {
+    let (desc, cache_use) = scene::load_cached(path, scene_cache(options).as_ref())?;
+    if let scene::CacheUse::WriteFailed(problem) = &cache_use {
+        eprintln!("fastpt: warning: cannot write the scene cache: {problem}");
+    }
+    Ok((desc, cache_use == scene::CacheUse::Hit))
 }
 
 fn load_job(options: &Options) -> Result<(Job, Box<dyn accel::Backend>, Setup), Error> {
     let scene_path = options.scene.as_ref().ok_or_else(|| Error::msg("no scene given"))?;
     options.backend.check()?;
     let load_start = Instant::now();
-    let desc = scene::load(scene_path)?;
+    let (desc, cache_hit) = load_scene(options, scene_path)?;
     let job = prepare(options, &desc)?;
     let load = load_start.elapsed().as_secs_f64();
     let build_options = BuildOptions { robust: options.robust, quality: options.embree_quality };
     let build_start = Instant::now();
     let backend = accel::build(options.backend, &job.scene.mesh(), build_options)?;
-    Ok((job, backend, Setup { load, build: build_start.elapsed().as_secs_f64() }))
+    Ok((job, backend, Setup { load, cache_hit, build: build_start.elapsed().as_secs_f64() }))
 }
 
 fn bench(options: &Options, rays: u32, rounds: u32) -> Result<(), Error> {
@@ -541,9 +567,10 @@ fn run(options: &Options) -> Result<(), Error> {
         film::write(&film, output, options.exposure, &job.aovs)?;
     }
     println!(
-        "{} (load {:.3} s, build {:.3} s, render {:.3} s{denoise}, {})",
+        "{} (load {:.3} s{}, build {:.3} s, render {:.3} s{denoise}, {})",
         summary(&film, &stats),
         setup.load,
+        if setup.cache_hit { " from the scene cache" } else { "" },
         setup.build,
         stats.seconds,
         backend.describe()

@@ -8,7 +8,7 @@ use crate::error::Error;
 use crate::film::{self, Accumulator, Film};
 use crate::integrator::{self, RenderSettings};
 use crate::plot::{self, Curve, LogLog};
-use crate::scene::{self, SceneDesc};
+use crate::scene::SceneDesc;
 use clap::{CommandFactory, FromArgMatches, Parser};
 use glam::Vec3A;
 use std::ops::ControlFlow;
@@ -381,7 +381,7 @@ fn run(args: &[String]) -> Result<(), Error> {
     check_writable_csv(&flags.output)?;
     let base_options = parse_render(&render).map_err(Error::msg)?;
     let scene_path = base_options.scene.clone().ok_or_else(|| Error::msg("no scene given"))?;
-    let desc = scene::load(&scene_path)?;
+    let (desc, _) = cli::load_scene(&base_options, &scene_path)?;
     let base = prepare_variant("base", &render, "", &desc)?;
     let size = (base.job.camera.width, base.job.camera.height);
     let specs: Vec<(String, String)> = if flags.variant.is_empty() { vec![("default".into(), String::new())] } else { flags.variant.clone() };

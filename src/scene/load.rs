@@ -1,5 +1,6 @@
 //! OBJ + MTL (+ sidecar `.toml`) to a validated `SceneDesc`. Every error names its file.
 
+use super::cache::{self, CacheUse, Entry, MtlSource, ObjMesh, SceneCache};
 use super::file::SceneFile;
 use super::mtl;
 use crate::error::Error;
@@ -40,6 +41,12 @@ pub struct SceneDesc {
 
 /// Loads `path`: an OBJ (with `<name>.toml` beside it if present) or a `.toml` naming its OBJ.
 pub fn load(path: &Path) -> Result<SceneDesc, Error> {
+    Ok(load_cached(path, None)?.0)
+}
+
+/// `load`, taking a large OBJ's parsed meshes from `cache` when its entry is valid (and
+/// writing the entry when it is not): the same `SceneDesc` either way.
+pub fn load_cached(path: &Path, cache: Option<&SceneCache>) -> Result<(SceneDesc, CacheUse), Error> {
     let (obj_path, file, file_path) = if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) {
         let file = SceneFile::read(path)?;
         let obj = file.obj.clone().ok_or_else(|| Error::at(path, "missing `obj = \"<file>.obj\"`"))?;
@@ -52,21 +59,29 @@ pub fn load(path: &Path) -> Result<SceneDesc, Error> {
             (path.to_path_buf(), SceneFile::default(), None)
         }
     };
-    load_obj(&obj_path, file, file_path)
+    load_obj(&obj_path, file, file_path, cache)
 }
 
-fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>) -> Result<SceneDesc, Error> {
+fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>, cache: Option<&SceneCache>) -> Result<(SceneDesc, CacheUse), Error> {
     let text = super::read_text(obj_path).map_err(|e| Error::at(obj_path, format!("cannot read OBJ: {e}")))?;
     let dir = obj_path.parent().unwrap_or(Path::new("")).to_path_buf();
     let mut sources: Vec<PathBuf> = file_path.iter().cloned().chain([obj_path.to_path_buf()]).collect();
-    // The check and tobj's parse each read the whole text, so they run side by side (on the
-    // 10⁷-triangle sphere, load took 12.3 s one after the other); the check's error, which
-    // names the line, wins when both fail.
-    let (checked, loaded) = rayon::join(|| check_obj(obj_path, &text), || parse_obj(obj_path, &text, &dir));
-    checked?;
-    let (models, materials, mtl_paths) = loaded?;
+    let cache = cache.filter(|c| c.covers(text.len())).map(|c| (c, cache::content_hash(text.as_bytes())));
+    let (meshes, materials, mtls, mut cache_use) = match cache.and_then(|(c, hash)| cached(c, obj_path, hash)) {
+        Some((entry, materials)) => (entry.meshes, Ok(materials), entry.mtls, CacheUse::Hit),
+        None => {
+            // The check and tobj's parse each read the whole text, so they run side by side
+            // (on the 10⁷-triangle sphere, load took 12.3 s one after the other); the check's
+            // error, which names the line, wins when both fail.
+            let (checked, loaded) = rayon::join(|| check_obj(obj_path, &text), || parse_obj(obj_path, &text, &dir));
+            checked?;
+            let (meshes, materials, mtls) = loaded?;
+            (meshes, materials, mtls, CacheUse::Unused)
+        }
+    };
+    drop(text);
     let materials = materials.map_err(|e| Error::at(obj_path, format!("bad material library: {e}")))?;
-    sources.extend(mtl_paths);
+    sources.extend(mtls.iter().map(|m| m.path.clone()));
     let materials = materials
         .into_iter()
         .map(|m| {
@@ -83,7 +98,7 @@ fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>) -> Res
         })
         .collect::<Result<Vec<_>, Error>>()?;
 
-    let any_normals = models.iter().any(|m| !m.mesh.normals.is_empty());
+    let any_normals = meshes.iter().any(|m| !m.normals.is_empty());
     let any_texture = materials.iter().any(|m| m.diffuse_texture.is_some());
     let mut desc = SceneDesc {
         obj_path: obj_path.to_path_buf(),
@@ -98,8 +113,7 @@ fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>) -> Res
         sources,
     };
     let default_material = desc.materials.len() as u32;
-    for model in &models {
-        let mesh = &model.mesh;
+    for mesh in &meshes {
         let base = desc.positions.len() as u32;
         let count = mesh.positions.len() / 3;
         desc.positions.extend(mesh.positions.chunks_exact(3).map(|p| Vec3A::new(p[0], p[1], p[2])));
@@ -117,7 +131,7 @@ fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>) -> Res
                 uvs.extend(std::iter::repeat_n(Vec2::ZERO, count));
             }
         }
-        let material = mesh.material_id.map_or(default_material, |m| m as u32);
+        let material = mesh.material_id.unwrap_or(default_material);
         for tri in mesh.indices.chunks_exact(3) {
             desc.triangles.push([base + tri[0], base + tri[1], base + tri[2]]);
             desc.triangle_material.push(material);
@@ -126,24 +140,46 @@ fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>) -> Res
     if desc.triangles.is_empty() {
         return Err(Error::at(obj_path, "no faces to render"));
     }
-    Ok(desc)
+    if let (Some((cache, hash)), CacheUse::Unused) = (cache, &cache_use) {
+        cache_use = match cache.put(obj_path, hash, &Entry { meshes, mtls }) {
+            Ok(()) => CacheUse::Written,
+            Err(e) => CacheUse::WriteFailed(e),
+        };
+    }
+    Ok((desc, cache_use))
 }
 
-/// The material libraries' results and the paths of the libraries read, in order.
-type Parsed = (Vec<tobj::Model>, Result<Vec<tobj::Material>, tobj::LoadError>, Vec<PathBuf>);
+/// The valid cache entry of the OBJ at `obj_path` with contents hash `hash`, and its MTLs'
+/// materials, read afresh (they are small) once each is found to have its recorded hash.
+fn cached(cache: &SceneCache, obj_path: &Path, hash: u128) -> Option<(Entry, Vec<tobj::Material>)> {
+    let entry = cache.get(obj_path, hash)?;
+    let mut materials = Vec::new();
+    for mtl in &entry.mtls {
+        let text = super::read_text(&mtl.path).ok()?;
+        if cache::content_hash(text.as_bytes()) != mtl.hash {
+            return None;
+        }
+        // As tobj merges libraries: each one's materials after the earlier ones'.
+        materials.extend(mtl::parse(&mtl.path, &text).ok()?);
+    }
+    Some((entry, materials))
+}
+
+/// The meshes, the material libraries' results and the libraries read, in order.
+type Parsed = (Vec<ObjMesh>, Result<Vec<tobj::Material>, tobj::LoadError>, Vec<MtlSource>);
 
 /// tobj's parse of `text`, its material libraries read from `dir` through `mtl::parse`.
 fn parse_obj(obj_path: &Path, text: &str, dir: &Path) -> Result<Parsed, Error> {
     let mtl_error: RefCell<Option<Error>> = RefCell::new(None);
-    let mtl_paths: RefCell<Vec<PathBuf>> = RefCell::new(Vec::new());
+    let mtls: RefCell<Vec<MtlSource>> = RefCell::new(Vec::new());
     let options = tobj::LoadOptions { single_index: true, triangulate: true, ignore_points: true, ignore_lines: true };
     let loaded = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         tobj::load_obj_buf(&mut text.as_bytes(), &options, |name| {
-            let mtl_path = dir.join(name);
-            mtl_paths.borrow_mut().push(mtl_path.clone());
-            let result = super::read_text(&mtl_path)
-                .map_err(|e| Error::at(&mtl_path, format!("cannot read MTL (named by {}): {e}", obj_path.display())))
-                .and_then(|t| mtl::parse(&mtl_path, &t));
+            let path = dir.join(name);
+            let result = super::read_text(&path)
+                .map_err(|e| Error::at(&path, format!("cannot read MTL (named by {}): {e}", obj_path.display())))
+                .inspect(|t| mtls.borrow_mut().push(MtlSource { path: path.clone(), hash: cache::content_hash(t.as_bytes()) }))
+                .and_then(|t| mtl::parse(&path, &t));
             match result {
                 Ok(materials) => mtl::as_tobj(materials),
                 Err(e) => {
@@ -158,7 +194,17 @@ fn parse_obj(obj_path: &Path, text: &str, dir: &Path) -> Result<Parsed, Error> {
         return Err(e);
     }
     let (models, materials) = loaded.map_err(|e| Error::at(obj_path, format!("malformed OBJ: {e}")))?;
-    Ok((models, materials, mtl_paths.into_inner()))
+    let meshes = models
+        .into_iter()
+        .map(|m| ObjMesh {
+            positions: m.mesh.positions,
+            normals: m.mesh.normals,
+            texcoords: m.mesh.texcoords,
+            indices: m.mesh.indices,
+            material_id: m.mesh.material_id.map(|i| i as u32),
+        })
+        .collect();
+    Ok((meshes, materials, mtls.into_inner()))
 }
 
 /// Checks the statements fastpt renders, so that bad data gets its line number: vertex data

@@ -1,12 +1,14 @@
 //! Scenes: loading (`load`), and the compiled form the integrator renders (`Scene`), which
 //! holds only what the scene uses: no normal or UV arrays it lacks, no textures it lacks.
 
+mod cache;
 mod file;
 mod load;
 mod mtl;
 
+pub use cache::{CacheUse, SceneCache};
 pub use file::{default_cone_delta, CameraFile, DirLight, PointLight, RenderFile, SceneFile, SpotLight};
-pub use load::{load, MaterialDesc, SceneDesc};
+pub use load::{load, load_cached, MaterialDesc, SceneDesc};
 
 /// Fails unless `path` is a regular file (or a link to one): a device such as `/dev/zero` or
 /// a pipe has no end, and reading it whole would never finish.
