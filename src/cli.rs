@@ -486,6 +486,8 @@ fn load_job(options: &Options) -> Result<(Job, Box<dyn accel::Backend>, Setup), 
     let load_start = Instant::now();
     let (desc, cache_hit) = load_scene(options, scene_path)?;
     let job = prepare(options, &desc)?;
+    // The compiled scene has what rendering needs; the backend's build is the peak of memory.
+    drop(desc);
     let load = load_start.elapsed().as_secs_f64();
     let build_options = BuildOptions { robust: options.robust, quality: options.embree_quality };
     let build_start = Instant::now();

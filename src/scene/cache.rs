@@ -16,9 +16,11 @@
 //! last, the XXH3-128 of everything before it.
 
 use std::ffi::OsString;
+use std::fs::File;
+use std::io::{BufReader, BufWriter, Read, Write};
 use std::os::unix::ffi::{OsStrExt, OsStringExt};
 use std::path::{Path, PathBuf};
-use xxhash_rust::xxh3::{xxh3_128, xxh3_64};
+use xxhash_rust::xxh3::{xxh3_128, xxh3_64, Xxh3Default};
 
 const MAGIC: &[u8; 4] = b"FPSC";
 /// Changes whenever the entry layout or the meaning of a parsed mesh does.
@@ -74,6 +76,21 @@ pub fn content_hash(bytes: &[u8]) -> u128 {
     xxh3_128(bytes)
 }
 
+/// `content_hash` of the file at `path`, read in pieces: a hit never holds the OBJ in memory.
+pub fn file_hash(path: &Path) -> std::io::Result<u128> {
+    let mut file = File::open(path)?;
+    let (mut hasher, mut buffer) = (Xxh3Default::new(), vec![0; PIECE]);
+    loop {
+        match file.read(&mut buffer)? {
+            0 => return Ok(hasher.digest128()),
+            n => hasher.update(&buffer[..n]),
+        }
+    }
+}
+
+/// Bytes read or written at a time.
+const PIECE: usize = 1 << 16;
+
 impl SceneCache {
     /// OBJ files smaller than this are parsed every time: they parse in under 0.1 s, and
     /// caching them would fill the cache with every small scene ever rendered.
@@ -86,8 +103,8 @@ impl SceneCache {
     }
 
     /// Whether an OBJ of `bytes` bytes is cached at all.
-    pub fn covers(&self, bytes: usize) -> bool {
-        bytes as u64 >= self.min_bytes
+    pub fn covers(&self, bytes: u64) -> bool {
+        bytes >= self.min_bytes
     }
 
     fn entry_path(&self, obj_path: &Path) -> PathBuf {
@@ -98,8 +115,9 @@ impl SceneCache {
     /// The entry for the OBJ at `obj_path` whose contents hash to `obj_hash`, if there is a
     /// valid one. The caller checks its MTLs' hashes as it reads them.
     pub fn get(&self, obj_path: &Path, obj_hash: u128) -> Option<Entry> {
-        let bytes = std::fs::read(self.entry_path(obj_path)).ok()?;
-        let (entry, hash) = decode(&bytes)?;
+        let file = File::open(self.entry_path(obj_path)).ok()?;
+        let len = file.metadata().ok()?.len();
+        let (entry, hash) = decode(BufReader::with_capacity(PIECE, file), len)?;
         (hash == obj_hash).then_some(entry)
     }
 
@@ -107,62 +125,82 @@ impl SceneCache {
     /// new one or none, never part of one.
     pub fn put(&self, obj_path: &Path, obj_hash: u128, entry: &Entry) -> Result<(), String> {
         let path = self.entry_path(obj_path);
-        let describe = |e: std::io::Error| format!("{}: {e}", path.display());
         std::fs::create_dir_all(&self.dir).map_err(|e| format!("{}: {e}", self.dir.display()))?;
         let temporary = path.with_extension(format!("fpsc.{}.tmp", std::process::id()));
-        let written = std::fs::write(&temporary, encode(obj_hash, entry)).and_then(|()| std::fs::rename(&temporary, &path));
+        let written = File::create(&temporary)
+            .and_then(|file| encode(BufWriter::with_capacity(PIECE, file), obj_hash, entry))
+            .and_then(|()| std::fs::rename(&temporary, &path));
         if written.is_err() {
             let _ = std::fs::remove_file(&temporary);
         }
-        written.map_err(describe)
+        written.map_err(|e| format!("{}: {e}", path.display()))
     }
 }
 
-fn encode(obj_hash: u128, entry: &Entry) -> Vec<u8> {
-    let values: usize = entry.meshes.iter().map(|m| m.positions.len() + m.normals.len() + m.texcoords.len() + m.indices.len()).sum();
-    let mut out = Vec::with_capacity(64 + 4 * values + 40 * entry.meshes.len());
-    let bytes = |out: &mut Vec<u8>, b: &[u8]| {
-        out.extend_from_slice(&(b.len() as u64).to_le_bytes());
-        out.extend_from_slice(b);
-    };
-    out.extend_from_slice(MAGIC);
-    out.extend_from_slice(&FORMAT.to_le_bytes());
-    bytes(&mut out, env!("CARGO_PKG_VERSION").as_bytes());
-    out.extend_from_slice(&obj_hash.to_le_bytes());
-    out.extend_from_slice(&(entry.mtls.len() as u64).to_le_bytes());
-    for mtl in &entry.mtls {
-        bytes(&mut out, mtl.path.as_os_str().as_bytes());
-        out.extend_from_slice(&mtl.hash.to_le_bytes());
+/// Writes through a checksum of everything written.
+struct Writer<W: Write> {
+    inner: W,
+    hasher: Xxh3Default,
+}
+
+impl<W: Write> Writer<W> {
+    fn put(&mut self, bytes: &[u8]) -> std::io::Result<()> {
+        self.hasher.update(bytes);
+        self.inner.write_all(bytes)
     }
-    out.extend_from_slice(&(entry.meshes.len() as u64).to_le_bytes());
-    for mesh in &entry.meshes {
-        out.extend_from_slice(&mesh.material_id.unwrap_or(u32::MAX).to_le_bytes());
-        for floats in [&mesh.positions, &mesh.normals, &mesh.texcoords] {
-            out.extend_from_slice(&(floats.len() as u64).to_le_bytes());
-            out.extend(floats.iter().flat_map(|v| v.to_le_bytes()));
+
+    fn bytes(&mut self, bytes: &[u8]) -> std::io::Result<()> {
+        self.put(&(bytes.len() as u64).to_le_bytes())?;
+        self.put(bytes)
+    }
+
+    /// A count, then the values, a piece at a time.
+    fn words<T: Copy>(&mut self, values: &[T], to: fn(T) -> [u8; 4]) -> std::io::Result<()> {
+        self.put(&(values.len() as u64).to_le_bytes())?;
+        let mut piece = Vec::with_capacity(PIECE);
+        for chunk in values.chunks(PIECE / 4) {
+            piece.clear();
+            piece.extend(chunk.iter().flat_map(|&v| to(v)));
+            self.put(&piece)?;
         }
-        out.extend_from_slice(&(mesh.indices.len() as u64).to_le_bytes());
-        out.extend(mesh.indices.iter().flat_map(|v| v.to_le_bytes()));
+        Ok(())
     }
-    let checksum = xxh3_128(&out);
-    out.extend_from_slice(&checksum.to_le_bytes());
-    out
 }
 
-/// The entry and OBJ hash in `bytes`, or `None` for anything but a whole, valid entry of this
-/// format and version.
-fn decode(bytes: &[u8]) -> Option<(Entry, u128)> {
-    let (body, checksum) = bytes.split_at_checked(bytes.len().checked_sub(16)?)?;
-    if xxh3_128(body) != u128::from_le_bytes(checksum.try_into().ok()?) {
-        return None;
+fn encode(out: impl Write, obj_hash: u128, entry: &Entry) -> std::io::Result<()> {
+    let mut w = Writer { inner: out, hasher: Xxh3Default::new() };
+    w.put(MAGIC)?;
+    w.put(&FORMAT.to_le_bytes())?;
+    w.bytes(env!("CARGO_PKG_VERSION").as_bytes())?;
+    w.put(&obj_hash.to_le_bytes())?;
+    w.put(&(entry.mtls.len() as u64).to_le_bytes())?;
+    for mtl in &entry.mtls {
+        w.bytes(mtl.path.as_os_str().as_bytes())?;
+        w.put(&mtl.hash.to_le_bytes())?;
     }
-    let mut r = Reader(body);
+    w.put(&(entry.meshes.len() as u64).to_le_bytes())?;
+    for mesh in &entry.meshes {
+        w.put(&mesh.material_id.unwrap_or(u32::MAX).to_le_bytes())?;
+        for floats in [&mesh.positions, &mesh.normals, &mesh.texcoords] {
+            w.words(floats, f32::to_le_bytes)?;
+        }
+        w.words(&mesh.indices, u32::to_le_bytes)?;
+    }
+    let checksum = w.hasher.digest128();
+    w.inner.write_all(&checksum.to_le_bytes())?;
+    w.inner.flush()
+}
+
+/// The entry and OBJ hash in the `len` bytes of `input`, or `None` for anything but a whole,
+/// valid entry of this format and version. No count in it can allocate more than `len` bytes.
+fn decode(input: impl Read, len: u64) -> Option<(Entry, u128)> {
+    let mut r = Reader { inner: input, hasher: Xxh3Default::new(), left: len.checked_sub(16)? };
     if r.take(4)? != MAGIC || r.u32()? != FORMAT || r.bytes()? != env!("CARGO_PKG_VERSION").as_bytes() {
         return None;
     }
     let obj_hash = r.u128()?;
     let mtls = (0..r.u64()?)
-        .map(|_| Some(MtlSource { path: PathBuf::from(OsString::from_vec(r.bytes()?.to_vec())), hash: r.u128()? }))
+        .map(|_| Some(MtlSource { path: PathBuf::from(OsString::from_vec(r.bytes()?)), hash: r.u128()? }))
         .collect::<Option<Vec<_>>>()?;
     let meshes = (0..r.u64()?)
         .map(|_| {
@@ -171,41 +209,75 @@ fn decode(bytes: &[u8]) -> Option<(Entry, u128)> {
             Some(ObjMesh { positions, normals, texcoords, indices: r.words(u32::from_le_bytes)?, material_id })
         })
         .collect::<Option<Vec<_>>>()?;
-    r.0.is_empty().then_some((Entry { meshes, mtls }, obj_hash))
+    let mut checksum = [0; 16];
+    (r.left == 0 && r.inner.read_exact(&mut checksum).is_ok() && r.hasher.digest128() == u128::from_le_bytes(checksum))
+        .then_some((Entry { meshes, mtls }, obj_hash))
 }
 
-/// Reads an entry front to back; every read fails (`None`) past its end.
-struct Reader<'a>(&'a [u8]);
+/// Reads an entry's body front to back, hashing it; every read fails (`None`) past its end.
+struct Reader<R: Read> {
+    inner: R,
+    hasher: Xxh3Default,
+    /// Body bytes not read yet.
+    left: u64,
+}
 
-impl<'a> Reader<'a> {
-    fn take(&mut self, n: usize) -> Option<&'a [u8]> {
-        let (head, rest) = self.0.split_at_checked(n)?;
-        self.0 = rest;
-        Some(head)
+impl<R: Read> Reader<R> {
+    fn fill(&mut self, buffer: &mut [u8]) -> Option<()> {
+        self.left = self.left.checked_sub(buffer.len() as u64)?;
+        self.inner.read_exact(buffer).ok()?;
+        self.hasher.update(buffer);
+        Some(())
+    }
+
+    fn take(&mut self, n: usize) -> Option<Vec<u8>> {
+        if n as u64 > self.left {
+            return None;
+        }
+        let mut bytes = vec![0; n];
+        self.fill(&mut bytes)?;
+        Some(bytes)
+    }
+
+    fn array<const N: usize>(&mut self) -> Option<[u8; N]> {
+        let mut bytes = [0; N];
+        self.fill(&mut bytes)?;
+        Some(bytes)
     }
 
     fn u32(&mut self) -> Option<u32> {
-        Some(u32::from_le_bytes(self.take(4)?.try_into().ok()?))
+        self.array().map(u32::from_le_bytes)
     }
 
     fn u64(&mut self) -> Option<u64> {
-        Some(u64::from_le_bytes(self.take(8)?.try_into().ok()?))
+        self.array().map(u64::from_le_bytes)
     }
 
     fn u128(&mut self) -> Option<u128> {
-        Some(u128::from_le_bytes(self.take(16)?.try_into().ok()?))
+        self.array().map(u128::from_le_bytes)
     }
 
-    fn bytes(&mut self) -> Option<&'a [u8]> {
+    fn bytes(&mut self) -> Option<Vec<u8>> {
         let n = usize::try_from(self.u64()?).ok()?;
         self.take(n)
     }
 
-    /// A count, then that many 4-byte values.
+    /// A count, then that many 4-byte values, read a piece at a time.
     fn words<T>(&mut self, from: fn([u8; 4]) -> T) -> Option<Vec<T>> {
-        let n = usize::try_from(self.u64()?).ok()?;
-        let bytes = self.take(n.checked_mul(4)?)?;
-        Some(bytes.chunks_exact(4).map(|c| from([c[0], c[1], c[2], c[3]])).collect())
+        let n = self.u64()?;
+        if n.checked_mul(4)? > self.left {
+            return None;
+        }
+        let mut values = Vec::with_capacity(n as usize);
+        let mut piece = vec![0; PIECE];
+        let mut bytes_left = 4 * n as usize;
+        while bytes_left > 0 {
+            let piece = &mut piece[..bytes_left.min(PIECE)];
+            self.fill(piece)?;
+            values.extend(piece.chunks_exact(4).map(|c| from([c[0], c[1], c[2], c[3]])));
+            bytes_left -= piece.len();
+        }
+        Some(values)
     }
 }
 
@@ -229,13 +301,23 @@ mod tests {
         }
     }
 
+    fn encoded(obj_hash: u128, entry: &Entry) -> Vec<u8> {
+        let mut bytes = Vec::new();
+        encode(&mut bytes, obj_hash, entry).unwrap();
+        bytes
+    }
+
+    fn decoded(bytes: &[u8]) -> Option<(Entry, u128)> {
+        decode(bytes, bytes.len() as u64)
+    }
+
     fn bits(entry: &Entry) -> Vec<u32> {
         entry.meshes.iter().flat_map(|m| m.positions.iter().chain(&m.normals).chain(&m.texcoords).map(|v| v.to_bits())).collect()
     }
 
     #[test]
     fn an_entry_decodes_to_what_was_encoded_bit_for_bit() {
-        let (decoded, hash) = decode(&encode(42, &entry())).expect("a whole entry decodes");
+        let (decoded, hash) = decoded(&encoded(42, &entry())).expect("a whole entry decodes");
         assert_eq!(hash, 42);
         assert_eq!(decoded, entry());
         // PartialEq on floats would take -0.0 for 0.0.
@@ -244,21 +326,21 @@ mod tests {
 
     #[test]
     fn a_damaged_or_truncated_entry_is_a_miss() {
-        let bytes = encode(42, &entry());
+        let bytes = encoded(42, &entry());
         for n in 0..bytes.len() {
-            assert!(decode(&bytes[..n]).is_none(), "truncated to {n} bytes");
+            assert!(decoded(&bytes[..n]).is_none(), "truncated to {n} bytes");
         }
         for i in (0..bytes.len()).step_by(7) {
             let mut damaged = bytes.clone();
             damaged[i] ^= 0x10;
-            assert!(decode(&damaged).is_none(), "byte {i} flipped");
+            assert!(decoded(&damaged).is_none(), "byte {i} flipped");
         }
         // A valid checksum over a body of another format: rejected by its header alone.
         let mut other = bytes[..bytes.len() - 16].to_vec();
         other[4] ^= 1;
         let checksum = xxh3_128(&other);
         other.extend_from_slice(&checksum.to_le_bytes());
-        assert!(decode(&other).is_none());
+        assert!(decoded(&other).is_none());
     }
 
     #[test]

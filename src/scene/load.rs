@@ -63,23 +63,27 @@ pub fn load_cached(path: &Path, cache: Option<&SceneCache>) -> Result<(SceneDesc
 }
 
 fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>, cache: Option<&SceneCache>) -> Result<(SceneDesc, CacheUse), Error> {
-    let text = super::read_text(obj_path).map_err(|e| Error::at(obj_path, format!("cannot read OBJ: {e}")))?;
     let dir = obj_path.parent().unwrap_or(Path::new("")).to_path_buf();
     let mut sources: Vec<PathBuf> = file_path.iter().cloned().chain([obj_path.to_path_buf()]).collect();
-    let cache = cache.filter(|c| c.covers(text.len())).map(|c| (c, cache::content_hash(text.as_bytes())));
-    let (meshes, materials, mtls, mut cache_use) = match cache.and_then(|(c, hash)| cached(c, obj_path, hash)) {
-        Some((entry, materials)) => (entry.meshes, Ok(materials), entry.mtls, CacheUse::Hit),
+    let cache = cache.filter(|c| std::fs::metadata(obj_path).is_ok_and(|m| m.is_file() && c.covers(m.len())));
+    // A hit hashes the OBJ as it reads it, never holding its text: the text is three times the
+    // entry, and its freed pages would stay in the heap.
+    let hit = cache.and_then(|c| cached(c, obj_path, cache::file_hash(obj_path).ok()?));
+    let from_cache = hit.is_some();
+    let (meshes, materials, mtls, put) = match hit {
+        Some((entry, materials)) => (entry.meshes, Ok(materials), entry.mtls, None),
         None => {
+            let text = super::read_text(obj_path).map_err(|e| Error::at(obj_path, format!("cannot read OBJ: {e}")))?;
             // The check and tobj's parse each read the whole text, so they run side by side
             // (on the 10⁷-triangle sphere, load took 12.3 s one after the other); the check's
             // error, which names the line, wins when both fail.
             let (checked, loaded) = rayon::join(|| check_obj(obj_path, &text), || parse_obj(obj_path, &text, &dir));
             checked?;
             let (meshes, materials, mtls) = loaded?;
-            (meshes, materials, mtls, CacheUse::Unused)
+            // The hash of the text parsed, in case the file changed since the cache looked.
+            (meshes, materials, mtls, cache.map(|c| (c, cache::content_hash(text.as_bytes()))))
         }
     };
-    drop(text);
     let materials = materials.map_err(|e| Error::at(obj_path, format!("bad material library: {e}")))?;
     sources.extend(mtls.iter().map(|m| m.path.clone()));
     let materials = materials
@@ -140,12 +144,14 @@ fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>, cache:
     if desc.triangles.is_empty() {
         return Err(Error::at(obj_path, "no faces to render"));
     }
-    if let (Some((cache, hash)), CacheUse::Unused) = (cache, &cache_use) {
-        cache_use = match cache.put(obj_path, hash, &Entry { meshes, mtls }) {
+    let cache_use = match put {
+        Some((cache, hash)) => match cache.put(obj_path, hash, &Entry { meshes, mtls }) {
             Ok(()) => CacheUse::Written,
             Err(e) => CacheUse::WriteFailed(e),
-        };
-    }
+        },
+        None if from_cache => CacheUse::Hit,
+        None => CacheUse::Unused,
+    };
     Ok((desc, cache_use))
 }
 
