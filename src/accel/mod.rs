@@ -10,6 +10,7 @@ pub use bvh::BvhBackend;
 
 use crate::error::Error;
 use glam::Vec3A;
+use std::sync::Arc;
 
 /// A ray segment `org + t·dir` for `t` in `(tmin, tmax)`. `dir` need not be unit length.
 #[derive(Clone, Copy, Debug)]
@@ -54,10 +55,12 @@ pub enum Coherence {
 }
 
 /// The triangle soup every backend is built from. Triangle `i` is `indices[i]`,
-/// and hit `prim` ids index this list.
-pub struct Mesh<'a> {
-    pub positions: &'a [Vec3A],
-    pub indices: &'a [[u32; 3]],
+/// and hit `prim` ids index this list. Shared, so that a backend can read the scene's own
+/// arrays rather than keep a copy (Embree does: 26 MB less at 1.3M triangles).
+#[derive(Clone, Debug)]
+pub struct Mesh {
+    pub positions: Arc<[Vec3A]>,
+    pub indices: Arc<[[u32; 3]]>,
 }
 
 /// Build-time options that trade build time and robustness for speed.

@@ -32,13 +32,14 @@ use crate::light::{Light, LightCollection, LightSelect};
 use crate::material::Material;
 use glam::{Vec2, Vec3A};
 use rayon::prelude::*;
+use std::sync::Arc;
 
 /// See `Scene::precision_warning`.
 pub const FAR_LIMIT: f32 = 1000.0;
 
 pub struct Scene {
-    pub positions: Vec<Vec3A>,
-    pub triangles: Vec<[u32; 3]>,
+    pub positions: Arc<[Vec3A]>,
+    pub triangles: Arc<[[u32; 3]]>,
     /// Unit geometric normal per triangle, from its winding: precomputed because every hit
     /// needs one.
     face_normals: Vec<Vec3A>,
@@ -170,9 +171,9 @@ impl Scene {
         }
         let any_uv = materials.iter().any(Material::uses_uv);
         Scene {
-            positions: desc.positions.clone(),
+            positions: desc.positions.as_slice().into(),
             lights: LightCollection::new(lights, triangles.len(), select, radius),
-            triangles,
+            triangles: triangles.into(),
             face_normals,
             normals: desc.normals.clone(),
             uvs: if any_uv { desc.uvs.clone() } else { None },
@@ -208,8 +209,8 @@ impl Scene {
         ))
     }
 
-    pub fn mesh(&self) -> Mesh<'_> {
-        Mesh { positions: &self.positions, indices: &self.triangles }
+    pub fn mesh(&self) -> Mesh {
+        Mesh { positions: self.positions.clone(), indices: self.triangles.clone() }
     }
 
     #[inline]

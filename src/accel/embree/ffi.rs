@@ -5,6 +5,7 @@
 //! the argument structs with the optional `minWidthDistanceFactor`, and the functions that hand
 //! back an `RTCError`, which 4.3+ can set to values embree4-sys's Rust enum cannot hold.
 
+use crate::accel::Mesh;
 use crate::error::Error;
 use embree4_sys as sys;
 use glam::Vec3A;
@@ -298,6 +299,8 @@ pub struct Scene {
     handle: sys::RTCScene,
     // Released after the scene (Drop::drop runs first), keeping its error slot alive until then.
     device: Device,
+    /// The arrays the scene's geometry reads in place (shared buffers): freed after the scene.
+    _mesh: Mesh,
 }
 
 // SAFETY: Embree allows rtcIntersect*/rtcOccluded* on a committed scene from any number of
@@ -307,13 +310,7 @@ unsafe impl Send for Scene {}
 unsafe impl Sync for Scene {}
 
 impl Scene {
-    pub fn new(
-        device: Device,
-        positions: &[Vec3A],
-        indices: &[[u32; 3]],
-        quality: sys::RTCBuildQuality,
-        flags: sys::RTCSceneFlags,
-    ) -> Result<Scene, Error> {
+    pub fn new(device: Device, mesh: &Mesh, quality: sys::RTCBuildQuality, flags: sys::RTCSceneFlags) -> Result<Scene, Error> {
         // SAFETY: a live device; a null scene is checked before use.
         let handle = unsafe { sys::rtcNewScene(device.handle) };
         // The argument filter of rays that leave a triangle (`reject_origin`) runs only in
@@ -323,14 +320,14 @@ impl Scene {
             device.check("creating the scene")?;
             return Err(Error::msg("embree: rtcNewScene returned null"));
         }
-        let scene = Scene { handle, device };
+        let scene = Scene { handle, device, _mesh: mesh.clone() };
         // SAFETY: a live scene; enum values exist in every 4.x.
         unsafe {
             sys::rtcSetSceneBuildQuality(handle, quality);
             sys::rtcSetSceneFlags(handle, flags);
         }
-        if !indices.is_empty() {
-            scene.attach_triangles(positions, indices, quality)?;
+        if !mesh.indices.is_empty() {
+            scene.attach_triangles(&scene._mesh, quality)?;
         }
         // SAFETY: a live scene with committed geometry.
         unsafe { sys::rtcCommitScene(handle) };
@@ -338,7 +335,8 @@ impl Scene {
         Ok(scene)
     }
 
-    fn attach_triangles(&self, positions: &[Vec3A], indices: &[[u32; 3]], quality: sys::RTCBuildQuality) -> Result<(), Error> {
+    /// Attaches `mesh` (this scene's own, which outlives its geometry) as shared buffers.
+    fn attach_triangles(&self, mesh: &Mesh, quality: sys::RTCBuildQuality) -> Result<(), Error> {
         let device = &self.device;
         // SAFETY: a live device.
         let geometry = unsafe { sys::rtcNewGeometry(device.handle, sys::RTCGeometryType::TRIANGLE) };
@@ -347,23 +345,21 @@ impl Scene {
             return Err(Error::msg("embree: rtcNewGeometry returned null"));
         }
         // FLOAT3 items are read as three f32s at the buffer's stride: glam's Vec3A is those
-        // three and a padding lane, 16 bytes (the stride Embree recommends).
-        const { assert!(size_of::<Vec3A>() == 16) };
-        // SAFETY: `geometry` is live until the release below. Each buffer Embree allocates holds
-        // `len` items of `size_of::<T>()` bytes (16-byte aligned, with Embree's tail padding), so
-        // the slice written is exactly that allocation.
-        unsafe fn fill<T: Copy>(geometry: sys::RTCGeometry, kind: sys::RTCBufferType, format: sys::RTCFormat, data: &[T]) -> bool {
-            let dst = unsafe { sys::rtcSetNewGeometryBuffer(geometry, kind, 0, format, size_of::<T>(), data.len()) };
-            if !dst.is_null() {
-                unsafe { std::slice::from_raw_parts_mut(dst as *mut T, data.len()) }.copy_from_slice(data);
-            }
-            !dst.is_null()
+        // three and a padding lane, 16 bytes (the stride Embree recommends), so the last vertex
+        // can be read with a 16-byte load, as a shared vertex buffer must allow.
+        const { assert!(size_of::<Vec3A>() == 16 && size_of::<[u32; 3]>() == 12) };
+        // SAFETY: `geometry` is live until the release below; each slice is `len` items of
+        // `size_of::<T>()` bytes, 4-byte aligned, and the scene keeps it alive (`_mesh`) and
+        // unchanged (behind an Arc) for as long as Embree may read it.
+        unsafe fn share<T>(geometry: sys::RTCGeometry, kind: sys::RTCBufferType, format: sys::RTCFormat, data: &[T]) {
+            unsafe { sys::rtcSetSharedGeometryBuffer(geometry, kind, 0, format, data.as_ptr().cast(), 0, size_of::<T>(), data.len()) };
         }
-        let filled = unsafe {
-            fill(geometry, sys::RTCBufferType::VERTEX, sys::RTCFormat::FLOAT3, positions)
-                && fill(geometry, sys::RTCBufferType::INDEX, sys::RTCFormat::UINT3, indices)
-        };
-        if filled {
+        unsafe {
+            share(geometry, sys::RTCBufferType::VERTEX, sys::RTCFormat::FLOAT3, &mesh.positions);
+            share(geometry, sys::RTCBufferType::INDEX, sys::RTCFormat::UINT3, &mesh.indices);
+        }
+        let shared = device.check("sharing the triangles");
+        if shared.is_ok() {
             // SAFETY: both buffers are set; the scene takes its own reference on attach.
             unsafe {
                 sys::rtcSetGeometryBuildQuality(geometry, quality);
@@ -373,12 +369,8 @@ impl Scene {
         }
         // SAFETY: drops our reference only.
         unsafe { sys::rtcReleaseGeometry(geometry) };
-        device.check("uploading the triangles")?;
-        if filled {
-            Ok(())
-        } else {
-            Err(Error::msg("embree: rtcSetNewGeometryBuffer returned null"))
-        }
+        shared?;
+        device.check("uploading the triangles")
     }
 
     /// Closest hit for the lanes `valid` marks (ignored for N = 1). Misses keep

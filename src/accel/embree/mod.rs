@@ -57,7 +57,7 @@ pub fn build(mesh: &Mesh, options: BuildOptions) -> Result<EmbreeBackend, Error>
     let flags = if options.robust { sys::RTCSceneFlags::ROBUST } else { sys::RTCSceneFlags::NONE };
     let description = format!("embree {} ({}), quality {name}, robust {}", version(&device), isa(&device), if options.robust { "on" } else { "off" });
     let native16 = device.property(sys::RTCDeviceProperty::NATIVE_RAY16_SUPPORTED) != 0;
-    let scene = ffi::Scene::new(device, mesh.positions, mesh.indices, quality, flags)?;
+    let scene = ffi::Scene::new(device, mesh, quality, flags)?;
     Ok(EmbreeBackend { scene, robust: options.robust, native16, description })
 }
 
