@@ -453,6 +453,22 @@ fn backend_versions() -> Vec<String> {
     ]
 }
 
+impl Options {
+    /// The first flag set of those that only a render uses (its image and its state), which
+    /// `fastpt bench` and `fastpt converge` would otherwise silently ignore.
+    pub fn render_only_flag(&self) -> Option<&'static str> {
+        [
+            ("-o/--output", self.output.is_some()),
+            ("--samples", self.samples.is_some()),
+            ("--state", self.state.is_some()),
+            ("--resume", self.resume.is_some()),
+            ("--checkpoint", self.checkpoint.is_some()),
+        ]
+        .into_iter()
+        .find_map(|(flag, set)| set.then_some(flag))
+    }
+}
+
 /// Seconds spent loading (parsing and compiling) the scene and building its backend.
 struct Setup {
     load: f64,
@@ -498,6 +514,9 @@ fn load_job(options: &Options) -> Result<(Job, Box<dyn accel::Backend>, Setup), 
 fn bench(options: &Options, rays: u32, rounds: u32) -> Result<(), Error> {
     use crate::accel::Coherence;
     use crate::bench::*;
+    if let Some(flag) = options.render_only_flag() {
+        return Err(Error::msg(format!("{flag} does not apply to `fastpt bench`, which writes no image or state")));
+    }
     let (job, backend, setup) = load_job(options)?;
     let build_seconds = setup.build;
     let pool = integrator::thread_pool(options.threads.map(|t| t as usize))?;

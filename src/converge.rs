@@ -225,6 +225,11 @@ fn prepare_variant(name: &str, base: &[String], flags: &str, desc: &SceneDesc) -
     if options.time.is_some() {
         return Err(Error::msg(format!("variant `{name}`: --time is set by the budgets (use --times)")));
     }
+    if let Some(flag) = options.render_only_flag() {
+        return Err(Error::msg(format!(
+            "variant `{name}`: {flag} does not apply to `fastpt converge`, which writes its CSV and plot (use --output)"
+        )));
+    }
     let job = cli::prepare(&options, desc).map_err(|e| Error::msg(format!("variant `{name}`: {e}")))?;
     Ok(Variant { name: name.to_string(), options, job })
 }

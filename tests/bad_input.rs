@@ -314,6 +314,10 @@ fn bench_input_errors_are_reported_like_a_render_s() {
         (&["bench", s, "--rounds", "0"], &["--rounds"]),
         (&["bench", s, "--threads", "0"], &["--threads"]),
         (&["bench", s, "--width", "65536", "--height", "65536"], &["--width, --height", "limit"]),
+        // A render's image and state flags would be ignored by a benchmark.
+        (&["bench", s, "--state", "b.fpst"], &["--state", "does not apply to `fastpt bench`"]),
+        (&["bench", s, "--samples", "0..4"], &["--samples", "does not apply"]),
+        (&["bench", s, "-o", "b.exr"], &["-o/--output", "does not apply"]),
     ];
     for (args, needles) in cases {
         assert_rejected(args, &none, needles);

@@ -104,12 +104,15 @@ fn bad_flags_are_one_line_and_exit_2() {
     let s = scene.to_str().unwrap();
     let csv = dir.join("c.csv");
     let c = csv.to_str().unwrap();
-    let cases: [(&[&str], &str); 5] = [
+    let cases: [(&[&str], &str); 7] = [
         (&["converge", s, "--spp", "1,2", "-o", c], "--reference"),
         (&["converge", s, "--reference", "/nonexistent/ref.exr", "--width", "4", "--height", "4", "-o", c], "ref.exr"),
         (&["converge", s, "--reference-spp", "4", "--spp", "4,2", "-o", c], "increase"),
         (&["converge", s, "--reference-spp", "4", "--variant", "x=--no-such-flag", "-o", c], "variant `x`"),
         (&["converge", s, "--reference-spp", "4", "--variant", "x", "-o", c], "NAME=FLAGS"),
+        // A render's image and state flags would be ignored by the variants.
+        (&["converge", s, "--reference-spp", "4", "--variant", "x=--checkpoint 5", "-o", c], "--checkpoint does not apply"),
+        (&["converge", s, "--reference-spp", "4", "--variant", "x=--resume r.fpst", "-o", c], "--resume does not apply"),
     ];
     for (args, needle) in cases {
         let out = fastpt(args);
