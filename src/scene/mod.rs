@@ -84,22 +84,25 @@ pub struct ExtraLights {
 /// Sorting the corner sets finds them in parallel, where a hash set of them took 0.4 s of a
 /// 1.3M-triangle load.
 fn duplicates(desc: &SceneDesc) -> Vec<bool> {
+    // Every triangle's, so that rayon writes the list in place: filtering out the zero-area
+    // ones first made it collect pieces and join them, twice the list's 40 bytes a triangle
+    // at the peak of a load. Equal corner sets have equal areas, so the area is asked only of
+    // the (few) repeats.
     let mut corners: Vec<([[u32; 3]; 3], u32)> = desc
         .triangles
         .par_iter()
         .enumerate()
-        .filter_map(|(i, tri)| {
-            let (p, ..) = with_area(desc, tri)?;
-            let mut corners = p.map(|v| (v + Vec3A::ZERO).to_array().map(f32::to_bits));
+        .map(|(i, tri)| {
+            let mut corners = tri.map(|v| (desc.positions[v as usize] + Vec3A::ZERO).to_array().map(f32::to_bits));
             corners.sort_unstable();
-            Some((corners, i as u32))
+            (corners, i as u32)
         })
         .collect();
     // Equal corner sets end up adjacent, the earliest triangle first.
     corners.par_sort_unstable();
     let mut duplicate = vec![false; desc.triangles.len()];
     for pair in corners.windows(2) {
-        if pair[0].0 == pair[1].0 {
+        if pair[0].0 == pair[1].0 && with_area(desc, &desc.triangles[pair[1].1 as usize]).is_some() {
             duplicate[pair[1].1 as usize] = true;
         }
     }
