@@ -6,7 +6,7 @@ pub(crate) mod wavefront;
 use crate::accel::Backend;
 use crate::adaptive::{self, Adaptive};
 use crate::camera::Camera;
-use crate::film::{Accumulator, FeatureSums, Film, PassWeights, PixelSums, Share};
+use crate::film::{Accumulator, Buffer, FeatureSums, Film, PassWeights, PixelSums, Share};
 use crate::sampler::Sampler;
 use crate::scene::Scene;
 use rayon::prelude::*;
@@ -175,30 +175,33 @@ pub fn render_observed(
                 // One job at a time, so an idle thread can always steal the next one.
                 .with_max_len(1)
                 .for_each(|(pixels, targets)| {
-                    // Each worker keeps its buffers from job to job: allocating them afresh per
-                    // job cost a regrowth of every buffer and, per pass, page faults for a copy
-                    // of the whole film (a tenth of a render's time).
+                    // Each worker keeps its wavefront and buffers from job to job: allocating
+                    // them afresh per job cost a regrowth of every buffer.
                     let mut worker = workers[rayon::current_thread_index().unwrap_or(0)].lock().unwrap_or_else(|e| e.into_inner());
-                    let Worker { wave, sums, features, counts } = &mut *worker;
+                    let Worker { wave, earlier, counts } = &mut *worker;
                     let index = |&(x, y): &(u32, u32)| (y * w + x) as usize;
-                    sums.clear();
-                    sums.extend(targets.iter().map(|t| *t.sums));
-                    features.clear();
-                    features.extend(targets.iter().filter_map(|t| t.features.as_deref().copied()));
                     counts.clear();
                     counts.extend(pixels.iter().map(|p| counts_ref[index(p)]));
-                    let tile = render_tile_for_cpu(wave, pixels, sums, features, counts);
+                    // Adaptive passes weigh what they add, so they keep the sums from before.
+                    earlier.clear();
+                    earlier.extend(targets.iter().filter(|t| t.weights.is_some()).map(|t| t.sums.samples));
+                    // The film's own sums, in place: copying them out and back cost a memmove of
+                    // 400 bytes a pixel per pass (1.4% of a render).
+                    let (mut sums, mut features) = (Vec::with_capacity(targets.len()), Vec::new());
+                    for target in targets.iter_mut() {
+                        sums.push(&mut *target.sums);
+                        features.extend(target.features.as_deref_mut());
+                    }
+                    let tile = render_tile_for_cpu(wave, pixels, &mut sums, &mut features, counts);
                     rays.fetch_add(tile.rays, Ordering::Relaxed);
                     non_finite.fetch_add(tile.non_finite, Ordering::Relaxed);
                     progress(Progress::Samples(counts.iter().map(|&c| c as u64).sum()));
-                    for ((target, new), &count) in targets.iter_mut().zip(sums.iter()).zip(counts.iter()) {
+                    let weighted = targets.iter_mut().zip(counts.iter()).filter(|(t, _)| t.weights.is_some());
+                    for ((target, &count), earlier) in weighted.zip(earlier.iter()) {
+                        let sum = target.sums.samples.sum_since(earlier);
                         if let Some((weights, share)) = &mut target.weights {
-                            weights.add_pass(*share, count, new.samples.sum_since(&target.sums.samples));
+                            weights.add_pass(*share, count, sum);
                         }
-                        *target.sums = *new;
-                    }
-                    for (target, new) in targets.iter_mut().filter_map(|t| t.features.as_mut()).zip(features.iter()) {
-                        **target = *new;
                     }
                 })
         });
@@ -291,14 +294,14 @@ fn job_targets<'a>(jobs: &[Vec<(u32, u32)>], w: u32, film: &'a mut Accumulator, 
 /// A worker thread's wavefront and job buffers, kept from job to job.
 struct Worker<'a> {
     wave: Wavefront<'a>,
-    sums: Vec<PixelSums>,
-    features: Vec<FeatureSums>,
+    /// The sums of an adaptive pass's weighted pixels before it.
+    earlier: Vec<Buffer>,
     counts: Vec<u32>,
 }
 
 impl<'a> Worker<'a> {
     fn new(scene: &'a Scene, camera: &'a Camera, backend: &'a dyn Backend, settings: &'a RenderSettings) -> Self {
-        Worker { wave: Wavefront::new(scene, camera, backend, settings), sums: Vec::new(), features: Vec::new(), counts: Vec::new() }
+        Worker { wave: Wavefront::new(scene, camera, backend, settings), earlier: Vec::new(), counts: Vec::new() }
     }
 }
 
@@ -381,8 +384,8 @@ struct TileResult {
 fn render_tile_for_cpu(
     wave: &mut Wavefront,
     pixels: &[(u32, u32)],
-    sums: &mut [PixelSums],
-    features: &mut [FeatureSums],
+    sums: &mut [&mut PixelSums],
+    features: &mut [&mut FeatureSums],
     counts: &[u32],
 ) -> TileResult {
     #[cfg(target_arch = "x86_64")]
@@ -397,7 +400,7 @@ fn render_tile_for_cpu(
 mod isa {
     use super::*;
 
-    pub type TileRenderer = unsafe fn(&mut Wavefront, &[(u32, u32)], &mut [PixelSums], &mut [FeatureSums], &[u32]) -> TileResult;
+    pub type TileRenderer = unsafe fn(&mut Wavefront, &[(u32, u32)], &mut [&mut PixelSums], &mut [&mut FeatureSums], &[u32]) -> TileResult;
 
     /// One compiled copy of `render_tile`. `render` may be called only where `supported()`.
     pub struct Copy {
@@ -420,8 +423,8 @@ mod isa {
                 pub unsafe fn render(
                     wave: &mut Wavefront,
                     pixels: &[(u32, u32)],
-                    sums: &mut [PixelSums],
-                    features: &mut [FeatureSums],
+                    sums: &mut [&mut PixelSums],
+                    features: &mut [&mut FeatureSums],
                     counts: &[u32],
                 ) -> TileResult {
                     render_tile(wave, pixels, sums, features, counts)
@@ -440,7 +443,13 @@ mod isa {
 /// Adds the next `counts[i]` samples of pixel `pixels[i]` to `sums[i]`, and their features to
 /// `features[i]` unless `features` is empty.
 #[inline(always)]
-fn render_tile(wave: &mut Wavefront, pixels: &[(u32, u32)], sums: &mut [PixelSums], features: &mut [FeatureSums], counts: &[u32]) -> TileResult {
+fn render_tile(
+    wave: &mut Wavefront,
+    pixels: &[(u32, u32)],
+    sums: &mut [&mut PixelSums],
+    features: &mut [&mut FeatureSums],
+    counts: &[u32],
+) -> TileResult {
     // Sample-major (the first new sample of every pixel, then the second, …), so packets of
     // camera rays stay coherent and each pixel's samples come, and are added, in index order.
     let most = counts.iter().copied().max().unwrap_or(0);
@@ -506,10 +515,11 @@ mod tests {
                 let pixels = crate::camera::pixels_in_blocks(x0..x0 + 16, y0..y0 + 16);
                 let render = |wave: &mut Wavefront, copy: Option<&isa::Copy>| {
                     let mut sums = vec![PixelSums::default(); pixels.len()];
+                    let mut targets: Vec<&mut PixelSums> = sums.iter_mut().collect();
                     match copy {
                         // SAFETY: only supported copies are passed.
-                        Some(copy) => unsafe { (copy.render)(wave, &pixels, &mut sums, &mut [], &[16; 256]) },
-                        None => render_tile(wave, &pixels, &mut sums, &mut [], &[16; 256]),
+                        Some(copy) => unsafe { (copy.render)(wave, &pixels, &mut targets, &mut [], &[16; 256]) },
+                        None => render_tile(wave, &pixels, &mut targets, &mut [], &[16; 256]),
                     };
                     bits(&sums)
                 };
