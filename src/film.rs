@@ -51,7 +51,7 @@ pub struct ExactSum(pub [u64; 3]);
 
 impl ExactSum {
     /// Adds `t`, whose magnitude must be below 2^64, rounded to the grid.
-    #[inline]
+    #[inline(always)]
     pub fn add(&mut self, t: f64) {
         debug_assert!(t.abs() < 18446744073709551616.0, "{t} is out of an exact sum's range");
         let bits = t.to_bits();
@@ -158,7 +158,7 @@ pub struct Buffer {
 
 impl Buffer {
     /// Adds a sample whose every channel is finite and below `RADIANCE_LIMIT`.
-    #[inline]
+    #[inline(always)]
     fn add(&mut self, l: DVec3) {
         let sq = l * l;
         // Powers of two, so scaling rounds nothing.
@@ -235,7 +235,10 @@ impl PixelSums {
 
     /// Adds the next sample (index `next_index()`), whose path traced `rays` rays; a
     /// non-finite value, or one above `RADIANCE_LIMIT`, counts as zero and returns false.
-    #[inline]
+    /// Always inlined (with `Buffer::add` and `ExactSum::add`), so each instruction-set copy of
+    /// the tile renderer compiles its own: with BMI2's shifts and no call, 0.7% fewer
+    /// instructions on the common scene.
+    #[inline(always)]
     pub fn add(&mut self, l: Vec3A, rays: u32) -> bool {
         self.rays += rays as u64;
         let usable = l.is_finite() && (l.abs().max_element() as f64) < RADIANCE_LIMIT as f64 * pow2(self.samples.exponent);
