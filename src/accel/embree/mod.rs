@@ -122,7 +122,8 @@ impl<const N: usize> RayLanes<N> {
     /// t == tnear (the robust one), so start one ulp on.
     #[inline]
     fn set(&mut self, rays: &[Ray], closed_start: bool) {
-        for (lane, ray) in rays.iter().enumerate() {
+        // At most N rays (`take` lets the compiler drop the lanes' bounds checks).
+        for (lane, ray) in rays.iter().take(N).enumerate() {
             (self.org_x[lane], self.org_y[lane], self.org_z[lane]) = (ray.org.x, ray.org.y, ray.org.z);
             (self.dir_x[lane], self.dir_y[lane], self.dir_z[lane]) = (ray.dir.x, ray.dir.y, ray.dir.z);
             self.tnear[lane] = if closed_start { ray.tmin.next_up().max(f32::MIN_POSITIVE) } else { ray.tmin };
@@ -158,10 +159,16 @@ fn leaving(rays: &[Ray]) -> bool {
     rays.iter().any(|r| r.origin != Ray::NO_ORIGIN)
 }
 
-/// Where Embree's segment ends for our open one (see the module docs).
+/// Where Embree's segment ends for our open one (see the module docs). Below a positive
+/// `tmax` (finite or infinite), the next float down is the bit pattern one lower: every ray
+/// takes that path, without `next_down`'s tests for NaN, −∞ and zero.
 #[inline]
 fn tfar(tmax: f32) -> f32 {
-    tmax.next_down()
+    if tmax > 0.0 {
+        f32::from_bits(tmax.to_bits() - 1)
+    } else {
+        tmax.next_down()
+    }
 }
 
 impl EmbreeBackend {
@@ -266,5 +273,19 @@ impl Backend for EmbreeBackend {
 
     fn describe(&self) -> String {
         self.description.clone()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tfar;
+
+    #[test]
+    fn tfar_is_next_down_bit_for_bit() {
+        let specials = [0.0, -0.0, f32::from_bits(1), f32::MIN_POSITIVE, 1.0, 1.0 - 1e-4, f32::MAX, f32::INFINITY];
+        let values = specials.iter().flat_map(|&x| [x, -x]).chain([f32::NAN, -f32::NAN, f32::from_bits(0x7fc0_0001)]);
+        for x in values {
+            assert_eq!(tfar(x).to_bits(), x.next_down().to_bits(), "{x:e} ({:#x})", x.to_bits());
+        }
     }
 }
