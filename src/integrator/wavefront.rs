@@ -78,8 +78,8 @@ pub struct Wavefront<'a> {
     next_live: Vec<u32>,
     next_rays: Vec<Ray>,
     shadow_rays: Vec<Ray>,
-    shadow_paths: Vec<u32>,
-    shadow_values: Vec<Vec3A>,
+    /// Per shadow ray, its path and the radiance it adds if unoccluded.
+    shadow_values: Vec<(u32, Vec3A)>,
     occluded: Vec<bool>,
     /// Rays traced so far, for the throughput report.
     pub rays_traced: u64,
@@ -100,7 +100,6 @@ impl<'a> Wavefront<'a> {
             next_live: Vec::new(),
             next_rays: Vec::new(),
             shadow_rays: Vec::new(),
-            shadow_paths: Vec::new(),
             shadow_values: Vec::new(),
             occluded: Vec::new(),
             rays_traced: 0,
@@ -176,11 +175,10 @@ impl<'a> Wavefront<'a> {
         // Roulette follows the BSDF sample of vertex depth−1 (from rr_depth on; never a camera
         // ray) and uses that vertex's dimension.
         let roulette = (depth > settings.rr_depth.max(1)).then(|| base - DIMS_PER_VERTEX + DIM_ROULETTE);
-        let Wavefront { paths, live, rays, hits, next_live, next_rays, shadow_rays, shadow_paths, shadow_values, .. } = self;
+        let Wavefront { paths, live, rays, hits, next_live, next_rays, shadow_rays, shadow_values, .. } = self;
         next_live.clear();
         next_rays.clear();
         shadow_rays.clear();
-        shadow_paths.clear();
         shadow_values.clear();
         for ((&path, ray), hit) in live.iter().zip(rays.iter()).zip(hits.iter()) {
             let state = &mut paths[path as usize];
@@ -254,8 +252,7 @@ impl<'a> Wavefront<'a> {
                                 Some(end) => Ray { org, tmin: 0.0, dir: end - org, tmax: SHADOW_END, origin: hit.prim },
                                 None => Ray { org, tmin: 0.0, dir: ls.wi, tmax: f32::INFINITY, origin: hit.prim },
                             });
-                            shadow_paths.push(path);
-                            shadow_values.push(value);
+                            shadow_values.push((path, value));
                             state.rays += 1;
                         }
                     }
@@ -288,9 +285,9 @@ impl<'a> Wavefront<'a> {
         self.occluded.resize(self.shadow_rays.len(), false);
         self.backend.occluded(&self.shadow_rays, &mut self.occluded);
         self.rays_traced += self.shadow_rays.len() as u64;
-        for (j, &blocked) in self.occluded.iter().enumerate() {
+        for (&blocked, &(path, value)) in self.occluded.iter().zip(&self.shadow_values) {
             if !blocked {
-                self.paths[self.shadow_paths[j] as usize].radiance += self.shadow_values[j];
+                self.paths[path as usize].radiance += value;
             }
         }
     }
