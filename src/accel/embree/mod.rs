@@ -122,14 +122,27 @@ impl<const N: usize> RayLanes<N> {
     /// t == tnear (the robust one), so start one ulp on.
     #[inline]
     fn set(&mut self, rays: &[Ray], closed_start: bool) {
-        // At most N rays (`take` lets the compiler drop the lanes' bounds checks).
-        for (lane, ray) in rays.iter().take(N).enumerate() {
-            (self.org_x[lane], self.org_y[lane], self.org_z[lane]) = (ray.org.x, ray.org.y, ray.org.z);
-            (self.dir_x[lane], self.dir_y[lane], self.dir_z[lane]) = (ray.dir.x, ray.dir.y, ray.dir.z);
-            self.tnear[lane] = if closed_start { ray.tmin.next_up().max(f32::MIN_POSITIVE) } else { ray.tmin };
-            self.tfar[lane] = tfar(ray.tmax);
-            self.id[lane] = ray.origin;
+        // A full packet as an array, so its loop has a constant count.
+        match <&[Ray; N]>::try_from(rays) {
+            Ok(full) => full.iter().enumerate().for_each(|(lane, ray)| self.set_lane(lane, ray)),
+            // At most N rays (`take` lets the compiler drop the lanes' bounds checks).
+            Err(_) => rays.iter().take(N).enumerate().for_each(|(lane, ray)| self.set_lane(lane, ray)),
         }
+        // Apart, so that the loop above does not test `closed_start` at every ray.
+        if closed_start {
+            for (tnear, ray) in self.tnear.iter_mut().zip(rays) {
+                *tnear = ray.tmin.next_up().max(f32::MIN_POSITIVE);
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn set_lane(&mut self, lane: usize, ray: &Ray) {
+        (self.org_x[lane], self.org_y[lane], self.org_z[lane]) = (ray.org.x, ray.org.y, ray.org.z);
+        (self.dir_x[lane], self.dir_y[lane], self.dir_z[lane]) = (ray.dir.x, ray.dir.y, ray.dir.z);
+        self.tnear[lane] = ray.tmin;
+        self.tfar[lane] = tfar(ray.tmax);
+        self.id[lane] = ray.origin;
     }
 }
 
