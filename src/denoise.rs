@@ -94,10 +94,14 @@ fn with_means_of(mut denoised: Vec<Vec3A>, render: &[Vec3A]) -> Vec<Vec3A> {
 
 /// Pixels of mirrored image the denoiser sees around each side. OIDN's network pads its
 /// input itself, and on a flat sky it then makes bands at the image's edges: a constant
-/// 0.5, 0.25, 1 came out 15–33% off in the outer 2–3 pixels (0.4% inside). With 16
-/// mirrored pixels the edges are as good as the inside (0.5%); 8 left 0.6%.
+/// 0.5, 0.25, 1 came out 15–33% off in the outer 2–3 pixels (0.4% inside). 8 mirrored
+/// pixels leave 0.6% there. 16 gave 0.5%, but a diffuse plane under a white sky (128², 8 spp)
+/// showed the outer 3 pixels at an RMS error of 0.82% with 8 and 0.71% with 16 (0.42%
+/// inside), while 16 cost 6% more pixels: `balanced` at 512² took 0.86 s against 0.94 s
+/// (medians of 6), and on the common scene at 24 spp relMSE was 1% lower with 8 for each of
+/// three seeds.
 #[cfg(feature = "oidn")]
-const BORDER: usize = 16;
+const BORDER: usize = 8;
 
 /// `image` (`width`×`height`) with `BORDER` pixels mirrored around it (edge pixels repeated,
 /// as in `abc|cba`), row-major, `width + 2·BORDER` wide.

@@ -93,8 +93,8 @@ fn an_image_without_features_denoises_to_a_finite_one() {
     assert!(albedo.iter().all(|&a| a == glam::Vec3A::ZERO), "the scene was meant to have no features");
     for p in &image {
         assert!(p.is_finite(), "non-finite denoised pixel {p}");
-        // A constant image stays constant. Measured 0.26% at most; without the mirrored border
-        // (`denoise::BORDER`) OIDN made 15–33% bands along the edges.
+        // A constant image stays constant: what the camera rays see of the environment is
+        // left out of the denoiser's input and added back after it (`denoise::denoise`).
         assert!(((*p - glam::Vec3A::new(0.5, 0.25, 1.0)) / glam::Vec3A::new(0.5, 0.25, 1.0)).abs().max_element() < 0.02, "denoised {p}");
     }
 }
