@@ -1,7 +1,8 @@
 //! `--denoise` (OIDN): the denoised image is closer to the Mitsuba reference than the render
 //! it came from, finite, with the reference's mean; the render is kept bit for bit as the
-//! EXR's `noisy` layer; an image without features still denoises to a finite one; and
-//! `--time` leaves the denoiser its estimated time.
+//! EXR's `noisy` layer; an image without features still denoises to a finite one; the
+//! image's rim denoises as well as its inside; and `--time` leaves the denoiser its
+//! estimated time.
 #![cfg(feature = "oidn")]
 
 mod common;
@@ -97,6 +98,54 @@ fn an_image_without_features_denoises_to_a_finite_one() {
         // left out of the denoiser's input and added back after it (`denoise::denoise`).
         assert!(((*p - glam::Vec3A::new(0.5, 0.25, 1.0)) / glam::Vec3A::new(0.5, 0.25, 1.0)).abs().max_element() < 0.02, "denoised {p}");
     }
+}
+
+#[test]
+fn the_image_edges_denoise_as_well_as_its_inside() {
+    // A white plane of albedo 0.5 under a white sky fills the view: every pixel's expected
+    // radiance is exactly 0.5, and only OIDN's edge handling can tell the rim from the inside.
+    let dir = temp_dir("denoise-edges");
+    let obj = "mtllib s.mtl\nusemtl w\nv -100 -100 0\nv 100 -100 0\nv 100 100 0\nv -100 100 0\nf 1 2 3 4\n";
+    let scene = common::write_scene(&dir, obj, Some("newmtl w\nKd 0.5 0.5 0.5\n"));
+    let out = dir.join("plane.exr");
+    let args = [
+        scene.to_str().unwrap(),
+        "--eye",
+        "0,0,5",
+        "--look-at",
+        "0,0,0",
+        "--environment",
+        "1,1,1",
+        "--max-depth",
+        "1",
+        "--width",
+        "128",
+        "--height",
+        "128",
+        "--spp",
+        "8",
+        "--denoise",
+        "--denoise-quality",
+        "balanced",
+        "-o",
+        out.to_str().unwrap(),
+        "-q",
+    ];
+    let status = Command::new(env!("CARGO_BIN_EXE_fastpt")).args(args).status().unwrap();
+    assert!(status.success(), "fastpt {args:?}");
+    let (w, h, image) = read_exr_rgb(&out, "").unwrap();
+    let (w, h) = (w as usize, h as usize);
+    let rms = |pixels: &mut dyn Iterator<Item = (usize, usize)>| {
+        let (sum, n) = pixels.fold((0.0, 0), |(s, n), (x, y)| (s + ((image[y * w + x] / 0.5 - 1.0).length_squared() / 3.0) as f64, n + 1));
+        (sum / n as f64).sqrt()
+    };
+    let rim = rms(&mut (0..h).flat_map(|y| (0..w).map(move |x| (x, y))).filter(|&(x, y)| x.min(y).min(w - 1 - x).min(h - 1 - y) < 3));
+    let inside = rms(&mut (8..h - 8).flat_map(|y| (8..w - 8).map(move |x| (x, y))));
+    eprintln!("denoised plane: RMS relative error {rim:.4} in the outer 3 pixels, {inside:.4} inside");
+    // Measured 0.0083 against 0.0042 (2.0×) with the 8-pixel mirrored border
+    // (`denoise::BORDER`), 0.0205 against 0.0047 (4.4×) without it, where OIDN pads the image
+    // itself; 3× is about their geometric mean, a factor 1.5 from each.
+    assert!(rim < 3.0 * inside, "the rim's RMS error {rim:.4} against {inside:.4} inside");
 }
 
 #[test]
