@@ -196,12 +196,12 @@ pub fn render_observed(
                     rays.fetch_add(tile.rays, Ordering::Relaxed);
                     non_finite.fetch_add(tile.non_finite, Ordering::Relaxed);
                     progress(Progress::Samples(counts.iter().map(|&c| c as u64).sum()));
-                    let weighted = targets.iter_mut().zip(counts.iter()).filter(|(t, _)| t.weights.is_some());
-                    for ((target, &count), earlier) in weighted.zip(earlier.iter()) {
-                        let sum = target.sums.samples.sum_since(earlier);
-                        if let Some((weights, share)) = &mut target.weights {
-                            weights.add_pass(*share, count, sum);
-                        }
+                    let weighted = targets.iter_mut().zip(counts.iter()).filter_map(|(Target { sums, weights, .. }, &count)| {
+                        let (weights, share) = weights.as_mut()?;
+                        Some((weights, *share, &sums.samples, count))
+                    });
+                    for ((weights, share, now, count), earlier) in weighted.zip(earlier.iter()) {
+                        weights.add_pass(share, count, now.sum_since(earlier));
                     }
                 })
         });

@@ -300,7 +300,7 @@ pub struct Scene {
     // Released after the scene (Drop::drop runs first), keeping its error slot alive until then.
     device: Device,
     /// The arrays the scene's geometry reads in place (shared buffers): freed after the scene.
-    _mesh: Mesh,
+    mesh: Mesh,
 }
 
 // SAFETY: Embree allows rtcIntersect*/rtcOccluded* on a committed scene from any number of
@@ -320,14 +320,14 @@ impl Scene {
             device.check("creating the scene")?;
             return Err(Error::msg("embree: rtcNewScene returned null"));
         }
-        let scene = Scene { handle, device, _mesh: mesh.clone() };
+        let scene = Scene { handle, device, mesh: mesh.clone() };
         // SAFETY: a live scene; enum values exist in every 4.x.
         unsafe {
             sys::rtcSetSceneBuildQuality(handle, quality);
             sys::rtcSetSceneFlags(handle, flags);
         }
         if !mesh.indices.is_empty() {
-            scene.attach_triangles(&scene._mesh, quality)?;
+            scene.attach_triangles(quality)?;
         }
         // SAFETY: a live scene with committed geometry.
         unsafe { sys::rtcCommitScene(handle) };
@@ -335,9 +335,9 @@ impl Scene {
         Ok(scene)
     }
 
-    /// Attaches `mesh` (this scene's own, which outlives its geometry) as shared buffers.
-    fn attach_triangles(&self, mesh: &Mesh, quality: sys::RTCBuildQuality) -> Result<(), Error> {
-        let device = &self.device;
+    /// Attaches the scene's `mesh`, which outlives its geometry, as shared buffers.
+    fn attach_triangles(&self, quality: sys::RTCBuildQuality) -> Result<(), Error> {
+        let (device, mesh) = (&self.device, &self.mesh);
         // SAFETY: a live device.
         let geometry = unsafe { sys::rtcNewGeometry(device.handle, sys::RTCGeometryType::TRIANGLE) };
         if geometry.is_null() {
@@ -349,7 +349,7 @@ impl Scene {
         // can be read with a 16-byte load, as a shared vertex buffer must allow.
         const { assert!(size_of::<Vec3A>() == 16 && size_of::<[u32; 3]>() == 12) };
         // SAFETY: `geometry` is live until the release below; each slice is `len` items of
-        // `size_of::<T>()` bytes, 4-byte aligned, and the scene keeps it alive (`_mesh`) and
+        // `size_of::<T>()` bytes, 4-byte aligned, and the scene keeps it alive (`mesh`) and
         // unchanged (behind an Arc) for as long as Embree may read it.
         unsafe fn share<T>(geometry: sys::RTCGeometry, kind: sys::RTCBufferType, format: sys::RTCFormat, data: &[T]) {
             unsafe { sys::rtcSetSharedGeometryBuffer(geometry, kind, 0, format, data.as_ptr().cast(), 0, size_of::<T>(), data.len()) };
