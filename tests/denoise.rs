@@ -8,9 +8,8 @@
 mod common;
 
 use clap::Parser;
-use common::{reference, scene_path, temp_dir};
+use common::{fastpt, reference, scene_path, stderr, temp_dir};
 use fastpt::film::read_exr_rgb;
-use std::process::Command;
 
 fn relmse(image: &[glam::Vec3A], reference: &[glam::Vec3A]) -> f64 {
     let per_pixel = image.iter().zip(reference).map(|(a, b)| ((*a - *b) * (*a - *b) / (*b * *b + 0.01)).element_sum() as f64 / 3.0);
@@ -25,8 +24,8 @@ fn denoising_lowers_the_error_and_keeps_the_render_as_the_noisy_layer() {
         let path = dir.join(out);
         let args =
             [&[scene.to_str().unwrap(), "-o", path.to_str().unwrap(), "--width", "128", "--height", "128", "--spp", "4", "-q"][..], extra].concat();
-        let status = Command::new(env!("CARGO_BIN_EXE_fastpt")).args(&args).status().unwrap();
-        assert!(status.success(), "fastpt {args:?}");
+        let out = fastpt(&args);
+        assert!(out.status.success(), "fastpt {args:?}: {}", stderr(&out));
         path
     };
     let plain = run("plain.exr", &[]);
@@ -87,8 +86,8 @@ fn an_image_without_features_denoises_to_a_finite_one() {
         out.to_str().unwrap(),
         "-q",
     ];
-    let status = Command::new(env!("CARGO_BIN_EXE_fastpt")).args(args).status().unwrap();
-    assert!(status.success(), "fastpt {args:?}");
+    let run = fastpt(&args);
+    assert!(run.status.success(), "fastpt {args:?}: {}", stderr(&run));
     let (_, _, image) = read_exr_rgb(&out, "").unwrap();
     let (_, _, albedo) = read_exr_rgb(&out, "albedo").unwrap();
     assert!(albedo.iter().all(|&a| a == glam::Vec3A::ZERO), "the scene was meant to have no features");
@@ -131,8 +130,8 @@ fn the_image_edges_denoise_as_well_as_its_inside() {
         out.to_str().unwrap(),
         "-q",
     ];
-    let status = Command::new(env!("CARGO_BIN_EXE_fastpt")).args(args).status().unwrap();
-    assert!(status.success(), "fastpt {args:?}");
+    let run = fastpt(&args);
+    assert!(run.status.success(), "fastpt {args:?}: {}", stderr(&run));
     let (w, h, image) = read_exr_rgb(&out, "").unwrap();
     let (w, h) = (w as usize, h as usize);
     let rms = |pixels: &mut dyn Iterator<Item = (usize, usize)>| {
