@@ -53,7 +53,8 @@
 //! compressed into the smaller solid angle inside. A closed object with the light outside gives
 //! the same image with or without the scaling, but radiance measured inside the medium differs.
 
-use crate::sampling::{sin_cos_turn, square_to_cosine_hemisphere, Pdf};
+use crate::sampling::{sin_cos_turn, square_to_cosine_hemisphere, square_to_cosine_hemisphere_x8, Pdf};
+use crate::simd::{f32x8, select, Vec3x8};
 use glam::Vec3A;
 use std::f32::consts::FRAC_1_PI;
 
@@ -372,6 +373,44 @@ impl Bsdf {
             BsdfSample { value, weight: value / pdf, wi, pdf: Pdf::SolidAngle(pdf), lobes }
         })
     }
+}
+
+/// The Lambertian BSDF in eight lanes, each with its own albedo: `Bsdf::Lambertian`'s `eval`,
+/// `pdf` and `sample`, lane by lane, with the same bits.
+#[derive(Clone, Copy, Debug)]
+pub struct LambertianX8 {
+    pub albedo: Vec3x8,
+}
+
+impl LambertianX8 {
+    /// `eval` and `pdf` of `wi`: f·|cos θᵢ| and its density, zero unless `wi` is in `wo`'s
+    /// hemisphere.
+    #[inline(always)]
+    pub fn eval_pdf(&self, wo: Vec3x8, wi: Vec3x8) -> (Vec3x8, f32x8) {
+        let same_side = (wo.z * wi.z).simd_gt(f32x8::ZERO);
+        let cos_i = wi.z.abs();
+        let f = self.albedo.scale(f32x8::splat(FRAC_1_PI) * cos_i);
+        let zero = f32x8::ZERO;
+        (Vec3x8::select(same_side, f, Vec3x8::splat(Vec3A::ZERO)), select(same_side, cos_i * f32x8::splat(FRAC_1_PI), zero))
+    }
+
+    /// `sample`'s direction and density where it gives one (`valid`); its weight is the albedo.
+    #[inline(always)]
+    pub fn sample(&self, wo: Vec3x8, u: [f32x8; 2]) -> LambertianSampleX8 {
+        let d = square_to_cosine_hemisphere_x8(u);
+        let wi = Vec3x8::new(d.x, d.y, select(wo.z.simd_lt(f32x8::ZERO), -d.z, d.z));
+        let (_, pdf) = self.eval_pdf(wo, wi);
+        LambertianSampleX8 { wi, pdf, valid: !wo.z.simd_eq(f32x8::ZERO) & pdf.simd_gt(f32x8::ZERO) }
+    }
+}
+
+/// `LambertianX8::sample`'s result: `BsdfSample::wi` and the `Pdf::SolidAngle` value, in the
+/// lanes of `valid` (a mask); the other lanes are `None`.
+#[derive(Clone, Copy, Debug)]
+pub struct LambertianSampleX8 {
+    pub wi: Vec3x8,
+    pub pdf: f32x8,
+    pub valid: f32x8,
 }
 
 fn sample_dielectric(wo: Vec3A, eta: f32, u_lobe: f32) -> BsdfSample {

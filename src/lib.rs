@@ -24,6 +24,7 @@ pub mod sampler;
 pub mod sampling;
 pub mod scene;
 pub mod shard;
+pub mod simd;
 pub mod ssim;
 pub mod state;
 // Statistical test support: for this crate's tests and, through the `testing` feature that

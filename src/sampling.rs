@@ -1,5 +1,6 @@
 //! Random numbers, warps with their densities, discrete distributions and MIS.
 
+use crate::simd::{f32x8, select, Vec3x8};
 use glam::Vec3A;
 use std::f32::consts::{FRAC_1_PI, FRAC_PI_2, PI};
 
@@ -128,6 +129,29 @@ fn sin_cos_quarter(phi: f32) -> (f32, f32) {
     (sin, cos)
 }
 
+/// `sin_cos_turn` lane by lane.
+#[inline(always)]
+pub fn sin_cos_turn_x8(u: f32x8) -> (f32x8, f32x8) {
+    let quarters = f32x8::splat(4.0) * u;
+    // Half away from zero, as `f32::round`.
+    let k = quarters.round();
+    let (s, c) = sin_cos_quarter_x8((quarters - k) * f32x8::splat(FRAC_PI_2));
+    let odd = k.simd_eq(f32x8::ONE) | k.simd_eq(f32x8::splat(3.0));
+    let half = k.simd_eq(f32x8::splat(2.0)) | k.simd_eq(f32x8::splat(3.0));
+    let (c, s) = (select(odd, -s, c), select(odd, c, s));
+    (select(half, -s, s), select(half, -c, c))
+}
+
+/// `sin_cos_quarter` lane by lane.
+#[inline(always)]
+fn sin_cos_quarter_x8(phi: f32x8) -> (f32x8, f32x8) {
+    let k = f32x8::splat;
+    let z = phi * phi;
+    let sin = ((k(-1.951_529_6e-4) * z + k(8.332_161e-3)) * z - k(1.666_665_5e-1)) * z * phi + phi;
+    let cos = ((k(2.443_315_7e-5) * z - k(1.388_731_6e-3)) * z + k(4.166_664_6e-2)) * z * z - k(0.5) * z + k(1.0);
+    (sin, cos)
+}
+
 /// Cosine-weighted direction about +z (Malley's method on the polar disk map). The samples
 /// are independent, so the concentric map's lower distortion buys nothing; the polar map needs
 /// no division, and its height comes straight from u₀, in parallel with the angle.
@@ -136,6 +160,14 @@ pub fn square_to_cosine_hemisphere(u: [f32; 2]) -> Vec3A {
     let r = u[0].sqrt();
     let (sin, cos) = sin_cos_turn(u[1]);
     Vec3A::new(r * cos, r * sin, (1.0 - u[0]).sqrt())
+}
+
+/// `square_to_cosine_hemisphere` lane by lane.
+#[inline(always)]
+pub fn square_to_cosine_hemisphere_x8(u: [f32x8; 2]) -> Vec3x8 {
+    let r = u[0].sqrt();
+    let (sin, cos) = sin_cos_turn_x8(u[1]);
+    Vec3x8::new(r * cos, r * sin, (f32x8::ONE - u[0]).sqrt())
 }
 
 #[inline]
@@ -276,6 +308,29 @@ mod tests {
         }
         // f32's ulp at 1 is 1.2e-7: within two, plus the rounding of 2πu itself.
         assert!(worst < 3e-7, "{worst}");
+    }
+
+    #[test]
+    fn lane_cosine_directions_give_the_scalar_bits() {
+        // A 2⁻¹⁶ grid, and the quarter-turn ties (where rounding picks the quadrant) with their
+        // neighbours on the 2⁻²⁴ grid the samplers draw from.
+        let step = 1.0 / (1u32 << 24) as f32;
+        let mut us: Vec<f32> = (0..1u32 << 16).map(|i| i as f32 / (1u32 << 16) as f32).collect();
+        for tie in [0.125f32, 0.375, 0.625, 0.875] {
+            us.extend([tie - step, tie, tie + step]);
+        }
+        us.push(1.0 - step);
+        for group in us.chunks(crate::simd::LANES) {
+            let u = |i: usize| group[i.min(group.len() - 1)];
+            let u1 = f32x8::from(std::array::from_fn::<f32, 8, _>(u));
+            // The height's draw runs the other way, so both coordinates sweep the grid.
+            let u0 = f32x8::from(std::array::from_fn::<f32, 8, _>(|i| 1.0 - step - u(i)));
+            let lanes = square_to_cosine_hemisphere_x8([u0, u1]).lanes();
+            for (i, d) in lanes.iter().enumerate() {
+                let scalar = square_to_cosine_hemisphere([1.0 - step - u(i), u(i)]);
+                assert_eq!(d.to_array().map(f32::to_bits), scalar.to_array().map(f32::to_bits), "u = {}", u(i));
+            }
+        }
     }
 
     #[test]

@@ -664,3 +664,41 @@ fn phong_eval_matches_an_independent_formula_at_oblique_angles() {
     }
     assert!(checked > 20_000, "only {checked} directions checked");
 }
+
+#[test]
+fn lambertian_lanes_give_the_scalar_bits() {
+    let bits = |v: Vec3A| v.to_array().map(f32::to_bits);
+    let mut rng = Pcg32::new(11);
+    let mut dir = || crate::sampling::square_to_uniform_sphere([rng.next_f32(), rng.next_f32()]);
+    // Random pairs, then tangent and ±0 heights, where hemisphere tests decide.
+    let mut cases: Vec<(Vec3A, Vec3A)> = (0..250).map(|_| (dir(), dir())).collect();
+    for z in [0.0, -0.0] {
+        cases.push((Vec3A::new(0.6, 0.8, z), dir()));
+        cases.push((dir(), Vec3A::new(0.8, -0.6, z)));
+    }
+    let mut rng = Pcg32::new(12);
+    for group in cases.chunks(crate::simd::LANES) {
+        let lane = |i: usize| group[i.min(group.len() - 1)];
+        let albedo: [Vec3A; 8] = std::array::from_fn(|i| Vec3A::new(0.1 * i as f32, 0.5, 1.0 - 0.05 * i as f32));
+        let u: [[f32; 2]; 8] = std::array::from_fn(|_| [rng.next_f32(), rng.next_f32()]);
+        let (wo, wi) = (Vec3x8::from_lanes(&std::array::from_fn(|i| lane(i).0)), Vec3x8::from_lanes(&std::array::from_fn(|i| lane(i).1)));
+        let lanes = LambertianX8 { albedo: Vec3x8::from_lanes(&albedo) };
+        let (f, pdf) = lanes.eval_pdf(wo, wi);
+        let sample = lanes.sample(wo, [f32x8::from(u.map(|u| u[0])), f32x8::from(u.map(|u| u[1]))]);
+        let (f, pdf, valid) = (f.lanes(), pdf.to_array(), sample.valid.to_bitmask());
+        let (sampled, sample_pdf) = (sample.wi.lanes(), sample.pdf.to_array());
+        for i in 0..8 {
+            let (wo, wi) = lane(i);
+            let bsdf = Bsdf::lambertian(albedo[i]);
+            assert_eq!((bits(f[i]), pdf[i].to_bits()), (bits(bsdf.eval(wo, wi)), bsdf.pdf(wo, wi).to_bits()), "eval of {wi} from {wo}");
+            match bsdf.sample(wo, 0.0, u[i]) {
+                Some(s) => {
+                    assert!(valid & (1 << i) != 0, "lane {i} lost the sample from {wo}");
+                    assert_eq!((bits(sampled[i]), sample_pdf[i].to_bits()), (bits(s.wi), s.pdf.value().to_bits()), "sample from {wo}");
+                    assert_eq!(s.weight, albedo[i]);
+                }
+                None => assert!(valid & (1 << i) == 0, "lane {i} has a sample from {wo} that the scalar BSDF refuses"),
+            }
+        }
+    }
+}

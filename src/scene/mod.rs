@@ -27,9 +27,10 @@ pub(crate) fn read_text(path: &std::path::Path) -> Result<String, String> {
 }
 
 use crate::accel::{Hit, Mesh};
-use crate::geometry::ErrPoint;
+use crate::geometry::{ErrPoint, ErrPointX8};
 use crate::light::{Light, LightCollection, LightSelect};
 use crate::material::Material;
+use crate::simd::{f32x8, Vec3x8, LANES};
 use glam::{Vec2, Vec3A};
 use rayon::prelude::*;
 use std::sync::Arc;
@@ -68,6 +69,14 @@ pub struct Interaction {
     pub ns: Vec3A,
     pub uv: Vec2,
     pub material: u32,
+}
+
+/// `Interaction` for eight lanes, without texture coordinates or material.
+#[derive(Clone, Copy, Debug)]
+pub struct InteractionX8 {
+    pub p: ErrPointX8,
+    pub ng: Vec3x8,
+    pub ns: Vec3x8,
 }
 
 /// Extra lights and the environment, from the scene file and the command line.
@@ -221,6 +230,37 @@ impl Scene {
         &self.materials[self.triangle_material[tri as usize] as usize]
     }
 
+    /// The material of triangle `prim`.
+    #[inline]
+    pub fn material(&self, prim: u32) -> &Material {
+        &self.materials[self.triangle_material[prim as usize] as usize]
+    }
+
+    /// `interaction` for eight hits at once, `hits[i]` seen from lane i of `wo`, without
+    /// texture coordinates or material (the lanes shade untextured surfaces). The corners are
+    /// read hit by hit; the arithmetic runs in lanes, with the scalar code's bits.
+    #[inline(always)]
+    pub fn interactions_x8(&self, hits: &[Hit; LANES], wo: Vec3x8) -> InteractionX8 {
+        let corners = hits.map(|hit| self.triangles[hit.prim as usize]);
+        let gather = |values: &[Vec3A], corner: usize| Vec3x8::from_lanes(&corners.map(|c| values[c[corner] as usize]));
+        let (b1, b2) = (f32x8::from(hits.map(|h| h.u)), f32x8::from(hits.map(|h| h.v)));
+        let b0 = f32x8::ONE - b1 - b2;
+        let positions = &self.positions[..];
+        let p = ErrPointX8::from_barycentric(gather(positions, 0), gather(positions, 1), gather(positions, 2), b0, b1, b2);
+        let ng = Vec3x8::from_lanes(&hits.map(|hit| self.face_normals[hit.prim as usize]));
+        let ns = match &self.normals {
+            Some(n) => {
+                let ns = gather(n, 0).scale(b0) + gather(n, 1).scale(b1) + gather(n, 2).scale(b2);
+                let rcp = f32x8::ONE / ns.dot(ns).sqrt();
+                let ns = Vec3x8::select(rcp.is_finite() & rcp.simd_gt(f32x8::ZERO), ns.scale(rcp), ng);
+                let ns = Vec3x8::select(ns.dot(ng).simd_lt(f32x8::ZERO), -ns, ns);
+                Vec3x8::select((wo.dot(ns) * wo.dot(ng)).simd_gt(f32x8::ZERO), ns, ng)
+            }
+            None => ng,
+        };
+        InteractionX8 { p, ng, ns }
+    }
+
     /// The surface point for a hit seen from direction `wo` (towards the viewer), computed
     /// from its barycentrics (not from `org + t·dir`, whose error grows with distance).
     #[inline]
@@ -279,5 +319,40 @@ mod tests {
             sources: Vec::new(),
         };
         assert_eq!(duplicates(&desc), [false, true, false, true, false, false]);
+    }
+
+    #[test]
+    fn lane_interactions_give_the_scalar_bits() {
+        // Smooth normals (the sphere) and flat walls, hit at random barycentrics, seen from
+        // random sides, including grazing ones where the shading normal gives way to ng.
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/displaced-sphere/displaced-sphere.obj");
+        let scene = Scene::compile(&load(&path).unwrap(), &ExtraLights::default(), LightSelect::Power);
+        assert!(scene.normals.is_some());
+        let bits = |v: Vec3A| v.to_array().map(f32::to_bits);
+        let rng = crate::sampling::Rng::new(3, 0, 0);
+        for group in 0..200u32 {
+            let draw = |lane: u32, dim: u32| rng.get2(64 * group + 8 * lane + dim);
+            let hits: [Hit; LANES] = std::array::from_fn(|i| {
+                let prim = (draw(i as u32, 0)[0] * scene.triangles.len() as f32) as u32;
+                let [_, u, v] = crate::sampling::square_to_triangle(draw(i as u32, 1));
+                Hit { t: 1.0, prim: prim.min(scene.triangles.len() as u32 - 1), u, v }
+            });
+            let wo: [Vec3A; LANES] = std::array::from_fn(|i| {
+                let n = scene.face_normals[hits[i].prim as usize];
+                let w = crate::sampling::square_to_uniform_sphere(draw(i as u32, 2));
+                // Every other lane nearly tangent to the triangle.
+                if i % 2 == 0 {
+                    w
+                } else {
+                    (w - n * n.dot(w) + n * 1e-3).normalize()
+                }
+            });
+            let lanes = scene.interactions_x8(&hits, Vec3x8::from_lanes(&wo));
+            let (p, err, ng, ns) = (lanes.p.p.lanes(), lanes.p.err.lanes(), lanes.ng.lanes(), lanes.ns.lanes());
+            for i in 0..LANES {
+                let it = scene.interaction(&hits[i], wo[i]);
+                assert_eq!([p[i], err[i], ng[i], ns[i]].map(bits), [it.p.p, it.p.err, it.ng, it.ns].map(bits), "hit {:?} from {}", hits[i], wo[i]);
+            }
+        }
     }
 }
