@@ -142,11 +142,14 @@ impl ErrPointX8 {
 /// `step_away` lane by lane.
 #[inline(always)]
 fn step_away_x8(po: Vec3x8, offset: Vec3x8) -> Vec3x8 {
-    let away = |po: f32x8, offset: f32x8| {
-        let sign = select(offset.simd_eq(f32x8::ZERO), f32x8::ZERO, f32x8::ONE.copysign(offset));
-        po + sign * f32x8::splat(f32::EPSILON) * po.abs()
-    };
-    Vec3x8::new(away(po.x, offset.x), away(po.y, offset.y), away(po.z, offset.z))
+    Vec3x8::new(step_away_lanes(po.x, offset.x), step_away_lanes(po.y, offset.y), step_away_lanes(po.z, offset.z))
+}
+
+/// One axis of `step_away_x8`.
+#[inline(always)]
+fn step_away_lanes(po: f32x8, offset: f32x8) -> f32x8 {
+    let sign = select(offset.simd_eq(f32x8::ZERO), f32x8::ZERO, f32x8::ONE.copysign(offset));
+    po + sign * f32x8::splat(f32::EPSILON) * po.abs()
 }
 
 /// `Origins` for eight lanes.

@@ -214,6 +214,15 @@ impl Material {
         }
     }
 
+    /// The albedo of an untextured Lambertian surface: the one BSDF the shading lanes take.
+    #[inline]
+    pub fn lambertian_albedo(&self) -> Option<Vec3A> {
+        match self.constant_bsdf {
+            Some(Bsdf::Lambertian { albedo }) => Some(albedo),
+            _ => None,
+        }
+    }
+
     pub fn uses_uv(&self) -> bool {
         match &self.surface {
             Surface::Phong { kd, .. } | Surface::DiffuseMirror { kd, .. } => kd.uses_uv(),

@@ -37,15 +37,26 @@ impl Vec3x8 {
     }
 
     /// Lane i holds `v[i]`.
+    // Loops, not `array::map`: its closures may stay out of line, compiled without the
+    // instruction-set copy's features.
     #[inline(always)]
     pub fn from_lanes(v: &[Vec3A; LANES]) -> Vec3x8 {
-        Vec3x8 { x: f32x8::from(v.map(|v| v.x)), y: f32x8::from(v.map(|v| v.y)), z: f32x8::from(v.map(|v| v.z)) }
+        let (mut x, mut y, mut z) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
+        for i in 0..LANES {
+            (x[i], y[i], z[i]) = (v[i].x, v[i].y, v[i].z);
+        }
+        Vec3x8 { x: f32x8::from(x), y: f32x8::from(y), z: f32x8::from(z) }
     }
 
+    /// Lane i of `lanes()` is lane i's vector.
     #[inline(always)]
     pub fn lanes(self) -> [Vec3A; LANES] {
         let (x, y, z) = (self.x.to_array(), self.y.to_array(), self.z.to_array());
-        std::array::from_fn(|i| Vec3A::new(x[i], y[i], z[i]))
+        let mut v = [Vec3A::ZERO; LANES];
+        for i in 0..LANES {
+            v[i] = Vec3A::new(x[i], y[i], z[i]);
+        }
+        v
     }
 
     /// `(x·x' + y·y') + z·z'`, the order of glam's `dot`.

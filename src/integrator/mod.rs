@@ -501,6 +501,35 @@ mod tests {
     }
 
     #[test]
+    fn shading_lanes_give_the_scalar_bits() {
+        // Area, point, spot, directional and environment lights; smooth normals, textures,
+        // glass and mixed materials (which stay scalar beside Lambertian lanes); every
+        // strategy, both samplers and paths cut short of their last BSDF ray.
+        let scenes = ["cornell-box/cornell-box.obj", "displaced-sphere/displaced-sphere.obj", "delta-mix/delta-mix.obj", "furnace/furnace.obj"];
+        let runs = [vec![], vec!["--strategy", "light", "--sampler", "sobol"], vec!["--strategy", "bsdf", "--max-depth", "2"]];
+        for rel in scenes {
+            for extra in &runs {
+                let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(rel);
+                let mut argv = vec!["fastpt", path.to_str().unwrap(), "--width", "32", "--height", "32"];
+                argv.extend(extra);
+                let options = crate::cli::Cli::try_parse_from(argv).unwrap().render;
+                let job = crate::cli::prepare(&options, &crate::scene::load(&path).unwrap()).unwrap();
+                let backend = crate::accel::build(BackendKind::Bvh, &job.scene.mesh(), BuildOptions::default()).unwrap();
+                let mut wave = Wavefront::new(&job.scene, &job.camera, backend.as_ref(), &job.settings);
+                let pixels = crate::camera::pixels_in_blocks(8..24, 8..24);
+                let mut render = |lanes: bool| {
+                    wave.use_lanes = lanes;
+                    let mut sums = vec![PixelSums::default(); pixels.len()];
+                    let mut targets: Vec<&mut PixelSums> = sums.iter_mut().collect();
+                    render_tile(&mut wave, &pixels, &mut targets, &mut [], &[8; 256]);
+                    bits(&sums)
+                };
+                assert!(render(true) == render(false), "{rel} {extra:?}: the lanes change the image");
+            }
+        }
+    }
+
+    #[test]
     fn every_instruction_set_copy_renders_the_same_bits() {
         // Scenes with every BSDF and light kind, so every code path runs in each copy.
         for rel in ["delta-mix/delta-mix.obj", "cornell-glass/cornell-glass.obj"] {

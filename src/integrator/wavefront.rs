@@ -3,12 +3,14 @@
 
 use super::{RenderSettings, Strategy};
 use crate::accel::{Backend, Coherence, Hit, Ray};
-use crate::bsdf::Bsdf;
+use crate::bsdf::{Bsdf, LambertianX8};
 use crate::camera::Camera;
-use crate::geometry::Frame;
+use crate::geometry::{Frame, FrameX8};
+use crate::light::{LightCollection, LightSample};
 use crate::sampler::{pixel_key, SampleStream};
 use crate::sampling::{balance_weight, Pdf};
 use crate::scene::{Interaction, Scene};
+use crate::simd::{f32x8, select, Vec3x8, LANES};
 use glam::Vec3A;
 
 /// Random dimensions: 2 for the pixel jitter, then a fixed block per scattering vertex
@@ -81,6 +83,10 @@ pub struct Wavefront<'a> {
     /// Per shadow ray, its path and the radiance it adds if unoccluded.
     shadow_values: Vec<(u32, Vec3A)>,
     occluded: Vec<bool>,
+    lanes: Lanes,
+    /// Whether Lambertian vertices are shaded in lanes (always, but for the test that they
+    /// give the scalar code's bits).
+    pub(super) use_lanes: bool,
     /// Rays traced so far, for the throughput report.
     pub rays_traced: u64,
 }
@@ -102,6 +108,8 @@ impl<'a> Wavefront<'a> {
             shadow_rays: Vec::new(),
             shadow_values: Vec::new(),
             occluded: Vec::new(),
+            lanes: Lanes::EMPTY,
+            use_lanes: true,
             rays_traced: 0,
         }
     }
@@ -166,7 +174,9 @@ impl<'a> Wavefront<'a> {
     /// Every live ray arrives at vertex `depth`: the emission it finds (MIS-weighted against
     /// light sampling at the vertex it left; weight 1 for camera rays, whose density is
     /// discrete), then, for `depth <= max_depth`, Russian roulette, one light sample (a shadow
-    /// ray) and, if `continue_paths`, one BSDF sample (the next ray).
+    /// ray) and, if `continue_paths`, one BSDF sample (the next ray). Vertices on untextured
+    /// Lambertian surfaces wait in `lanes` and are shaded eight at a time (`shade_lanes`);
+    /// the others, one by one (`shade_vertex`). Both give the same bits.
     #[inline(always)]
     fn shade(&mut self, depth: u32, continue_paths: bool) {
         let (scene, settings) = (self.scene, self.settings);
@@ -175,11 +185,15 @@ impl<'a> Wavefront<'a> {
         // Roulette follows the BSDF sample of vertex depth−1 (from rr_depth on; never a camera
         // ray) and uses that vertex's dimension.
         let roulette = (depth > settings.rr_depth.max(1)).then(|| base - DIMS_PER_VERTEX + DIM_ROULETTE);
-        let Wavefront { paths, live, rays, hits, next_live, next_rays, shadow_rays, shadow_values, .. } = self;
+        let use_lanes = self.use_lanes;
+        let Wavefront { paths, live, rays, hits, next_live, next_rays, shadow_rays, shadow_values, lanes, .. } = self;
         next_live.clear();
         next_rays.clear();
         shadow_rays.clear();
         shadow_values.clear();
+        let vertex = Vertex { scene, strategy, base, continue_paths };
+        let mut out = Outputs { next_live, next_rays, shadow_rays, shadow_values };
+        lanes.len = 0;
         for ((&path, ray), hit) in live.iter().zip(rays.iter()).zip(hits.iter()) {
             let state = &mut paths[path as usize];
             if !hit.is_hit() {
@@ -194,24 +208,28 @@ impl<'a> Wavefront<'a> {
                 }
                 continue;
             }
-            let le = lights.emitted(hit.prim, ray.dir);
-            if le != Vec3A::ZERO {
-                let p_light = || lights.pdf_triangle(hit.prim, state.origin, ray.org + hit.t * ray.dir, ray.dir);
-                let weight = bsdf_weight(strategy, state.bsdf_pdf, p_light);
-                let emitted = state.throughput * le * weight;
-                state.radiance += emitted;
-                if depth == 1 && state.features_pending {
-                    state.features.emitted = emitted;
+            let material = scene.material(hit.prim);
+            // Only an emitting material's triangles are lights: the others skip the lookup of
+            // the triangle's light, a cache miss per hit in a large scene.
+            if material.emission.is_some() {
+                let le = lights.emitted(hit.prim, ray.dir);
+                if le != Vec3A::ZERO {
+                    let p_light = || lights.pdf_triangle(hit.prim, state.origin, ray.org + hit.t * ray.dir, ray.dir);
+                    let weight = bsdf_weight(strategy, state.bsdf_pdf, p_light);
+                    let emitted = state.throughput * le * weight;
+                    state.radiance += emitted;
+                    if depth == 1 && state.features_pending {
+                        state.features.emitted = emitted;
+                    }
                 }
             }
             if depth > settings.max_depth {
                 continue;
             }
-            let stream = state.stream;
             if let Some(dim) = roulette {
                 let survival = state.throughput.max_element().min(MAX_ROULETTE_SURVIVAL);
                 #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-aware: a NaN survival ends the path.
-                if !(stream.get(dim) < survival) {
+                if !(state.stream.get(dim) < survival) {
                     if state.features_pending {
                         // Only after a specular chain longer than rr_depth.
                         let it = scene.interaction(hit, -ray.dir);
@@ -221,62 +239,20 @@ impl<'a> Wavefront<'a> {
                 }
                 state.throughput /= survival;
             }
-
-            // Camera and BSDF-sampled directions are unit already.
-            let wo_world = -ray.dir;
-            let it = scene.interaction(hit, wo_world);
-            let ng = it.ng;
-            let frame = Frame::from_normal(it.ns);
-            let wo = frame.to_local(wo_world);
-            let bsdf = scene.materials[it.material as usize].bsdf(it.uv);
-            if state.features_pending {
-                record_features(state, depth, hit, ray, &it, &bsdf);
-            }
-            let origins = it.p.origins(ng);
-
-            if bsdf.lobes().has_smooth() {
-                // Draw only what the collection reads: hashes are a measurable share of a vertex.
-                let u_select = if lights.uses_select_sample() { stream.get(base + DIM_LIGHT_SELECT) } else { 0.0 };
-                let u_point = if lights.uses_point_sample() { stream.get2(base + DIM_LIGHT_POINT) } else { [0.0; 2] };
-                let sample = lights.sample(u_select, u_point, it.p.p);
-                if let Some(ls) = sample {
-                    let wi = frame.to_local(ls.wi);
-                    // Shading and geometry must agree on wi's side, or light would leak.
-                    if wi.z * ls.wi.dot(ng) > 0.0 {
-                        let f = bsdf.eval(wo, wi);
-                        let weight = light_weight(strategy, ls.pdf, || bsdf.pdf(wo, wi));
-                        let value = state.throughput * f * ls.radiance * (weight / ls.pdf.value());
-                        if value != Vec3A::ZERO {
-                            let org = origins.towards(ls.wi);
-                            shadow_rays.push(match ls.target {
-                                Some(end) => Ray { org, tmin: 0.0, dir: end - org, tmax: SHADOW_END, origin: hit.prim },
-                                None => Ray { org, tmin: 0.0, dir: ls.wi, tmax: f32::INFINITY, origin: hit.prim },
-                            });
-                            shadow_values.push((path, value));
-                            state.rays += 1;
-                        }
+            // Feature vertices stay scalar: they are few (a path's first smooth one).
+            match material.lambertian_albedo() {
+                Some(albedo) if use_lanes && !state.features_pending => {
+                    lanes.push(path, *hit, -ray.dir, albedo);
+                    if lanes.len == LANES {
+                        shade_lanes(&vertex, lanes, paths, &mut out);
+                        lanes.len = 0;
                     }
                 }
+                _ => shade_vertex(&vertex, state, path, depth, hit, ray, &mut out),
             }
-
-            if !continue_paths {
-                continue;
-            }
-            let u_lobe = if bsdf.uses_lobe_sample() { stream.get(base + DIM_BSDF_LOBE) } else { 0.0 };
-            let Some(bs) = bsdf.sample(wo, u_lobe, stream.get2(base + DIM_BSDF_DIR)) else {
-                continue;
-            };
-            let wi = frame.to_world(bs.wi);
-            #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-aware: a NaN direction is rejected.
-            if !(bs.wi.z * wi.dot(ng) > 0.0) {
-                continue;
-            }
-            state.throughput *= bs.weight;
-            state.bsdf_pdf = bs.pdf;
-            state.origin = it.p.p;
-            next_rays.push(Ray { org: origins.towards(wi), tmin: 0.0, dir: wi, tmax: f32::INFINITY, origin: hit.prim });
-            next_live.push(path);
-            state.rays += 1;
+        }
+        if lanes.len > 0 {
+            shade_lanes(&vertex, lanes, paths, &mut out);
         }
     }
 
@@ -289,6 +265,239 @@ impl<'a> Wavefront<'a> {
             if !blocked {
                 self.paths[path as usize].radiance += value;
             }
+        }
+    }
+}
+
+/// What every vertex of one `shade` call shares.
+struct Vertex<'s> {
+    scene: &'s Scene,
+    strategy: Strategy,
+    /// The vertex's first random dimension.
+    base: u32,
+    continue_paths: bool,
+}
+
+/// Where a vertex puts the rays it makes: the next rays with their paths, and the shadow
+/// rays with their paths and the radiance each adds if unoccluded.
+struct Outputs<'o> {
+    next_live: &'o mut Vec<u32>,
+    next_rays: &'o mut Vec<Ray>,
+    shadow_rays: &'o mut Vec<Ray>,
+    shadow_values: &'o mut Vec<(u32, Vec3A)>,
+}
+
+impl Outputs<'_> {
+    /// A shadow ray from `org` towards light sample `ls`, adding `value` to `path` if unoccluded.
+    #[inline(always)]
+    fn shadow(&mut self, state: &mut PathState, path: u32, prim: u32, org: Vec3A, ls: &LightSample, value: Vec3A) {
+        self.shadow_rays.push(match ls.target {
+            Some(end) => Ray { org, tmin: 0.0, dir: end - org, tmax: SHADOW_END, origin: prim },
+            None => Ray { org, tmin: 0.0, dir: ls.wi, tmax: f32::INFINITY, origin: prim },
+        });
+        self.shadow_values.push((path, value));
+        state.rays += 1;
+    }
+
+    /// `path`'s next ray, from `org` along `dir`, chosen with density `pdf` at the vertex `p`.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn next(&mut self, state: &mut PathState, path: u32, prim: u32, p: Vec3A, org: Vec3A, dir: Vec3A, pdf: Pdf) {
+        state.bsdf_pdf = pdf;
+        state.origin = p;
+        self.next_rays.push(Ray { org, tmin: 0.0, dir, tmax: f32::INFINITY, origin: prim });
+        self.next_live.push(path);
+        state.rays += 1;
+    }
+}
+
+/// One light sample (if the BSDF has a smooth lobe) and one BSDF sample (if `continue_paths`)
+/// at the vertex `hit` of `path`, which arrived along `ray`: any BSDF, one path at a time.
+#[inline(always)]
+fn shade_vertex(v: &Vertex, state: &mut PathState, path: u32, depth: u32, hit: &Hit, ray: &Ray, out: &mut Outputs) {
+    let (scene, strategy, base, stream) = (v.scene, v.strategy, v.base, state.stream);
+    let lights = &scene.lights;
+    // Camera and BSDF-sampled directions are unit already.
+    let wo_world = -ray.dir;
+    let it = scene.interaction(hit, wo_world);
+    let ng = it.ng;
+    let frame = Frame::from_normal(it.ns);
+    let wo = frame.to_local(wo_world);
+    let bsdf = scene.materials[it.material as usize].bsdf(it.uv);
+    if state.features_pending {
+        record_features(state, depth, hit, ray, &it, &bsdf);
+    }
+    let origins = it.p.origins(ng);
+
+    if bsdf.lobes().has_smooth() {
+        if let Some(ls) = light_sample(lights, &stream, base, it.p.p) {
+            let wi = frame.to_local(ls.wi);
+            // Shading and geometry must agree on wi's side, or light would leak.
+            if wi.z * ls.wi.dot(ng) > 0.0 {
+                let f = bsdf.eval(wo, wi);
+                let weight = light_weight(strategy, ls.pdf, || bsdf.pdf(wo, wi));
+                let value = state.throughput * f * ls.radiance * (weight / ls.pdf.value());
+                if value != Vec3A::ZERO {
+                    out.shadow(state, path, hit.prim, origins.towards(ls.wi), &ls, value);
+                }
+            }
+        }
+    }
+
+    if !v.continue_paths {
+        return;
+    }
+    let u_lobe = if bsdf.uses_lobe_sample() { stream.get(base + DIM_BSDF_LOBE) } else { 0.0 };
+    let Some(bs) = bsdf.sample(wo, u_lobe, stream.get2(base + DIM_BSDF_DIR)) else {
+        return;
+    };
+    let wi = frame.to_world(bs.wi);
+    #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-aware: a NaN direction is rejected.
+    if !(bs.wi.z * wi.dot(ng) > 0.0) {
+        return;
+    }
+    state.throughput *= bs.weight;
+    out.next(state, path, hit.prim, it.p.p, origins.towards(wi), wi, bs.pdf);
+}
+
+/// The light sample of the vertex at `p` whose random dimensions start at `base`. It draws
+/// only what the collection reads: hashes are a measurable share of a vertex.
+#[inline(always)]
+fn light_sample(lights: &LightCollection, stream: &SampleStream, base: u32, p: Vec3A) -> Option<LightSample> {
+    let u_select = if lights.uses_select_sample() { stream.get(base + DIM_LIGHT_SELECT) } else { 0.0 };
+    let u_point = if lights.uses_point_sample() { stream.get2(base + DIM_LIGHT_POINT) } else { [0.0; 2] };
+    lights.sample(u_select, u_point, p)
+}
+
+/// Vertices on untextured Lambertian surfaces, waiting to be shaded eight at a time.
+struct Lanes {
+    paths: [u32; LANES],
+    hits: [Hit; LANES],
+    wo: [Vec3A; LANES],
+    albedo: [Vec3A; LANES],
+    len: usize,
+}
+
+impl Lanes {
+    const EMPTY: Lanes = Lanes { paths: [0; LANES], hits: [Hit::MISS; LANES], wo: [Vec3A::ZERO; LANES], albedo: [Vec3A::ZERO; LANES], len: 0 };
+
+    #[inline(always)]
+    fn push(&mut self, path: u32, hit: Hit, wo: Vec3A, albedo: Vec3A) {
+        let i = self.len;
+        (self.paths[i], self.hits[i], self.wo[i], self.albedo[i]) = (path, hit, wo, albedo);
+        self.len += 1;
+    }
+}
+
+/// `shade_vertex` for the `lanes.len` waiting Lambertian vertices: hit reconstruction, the
+/// shading frame, BSDF evaluation and sampling, the MIS weights and the next rays' origins in
+/// eight lanes, with the scalar code's bits. Light sampling (any light kind, a
+/// data-dependent choice) and the random draws stay per path.
+#[inline(always)]
+fn shade_lanes(v: &Vertex, lanes: &mut Lanes, paths: &mut [PathState], out: &mut Outputs) {
+    let (scene, base) = (v.scene, v.base);
+    let n = lanes.len;
+    // Unused lanes repeat lane 0, so that they compute harmless values; nothing reads them.
+    for i in n..LANES {
+        (lanes.hits[i], lanes.wo[i], lanes.albedo[i]) = (lanes.hits[0], lanes.wo[0], lanes.albedo[0]);
+    }
+    let wo_world = Vec3x8::from_lanes(&lanes.wo);
+    let it = scene.interactions_x8(&lanes.hits, wo_world);
+    let frame = FrameX8::from_normal(it.ns);
+    let wo = frame.to_local(wo_world);
+    let origins = it.p.origins(it.ng);
+    let p = it.p.p.lanes();
+
+    let mut samples: [Option<LightSample>; LANES] = [None; LANES];
+    let mut u_dir = [[0.0; LANES]; 2];
+    for i in 0..n {
+        let stream = &paths[lanes.paths[i] as usize].stream;
+        samples[i] = light_sample(&scene.lights, stream, base, p[i]);
+        if v.continue_paths {
+            [u_dir[0][i], u_dir[1][i]] = stream.get2(base + DIM_BSDF_DIR);
+        }
+    }
+    let u_dir = [f32x8::from(u_dir[0]), f32x8::from(u_dir[1])];
+    let lambertian = LambertianX8 { albedo: Vec3x8::from_lanes(&lanes.albedo) };
+    let lights = LightLanes::new(&samples);
+    let mut throughput = [Vec3A::ZERO; LANES];
+    for (t, &path) in throughput.iter_mut().zip(&lanes.paths) {
+        *t = paths[path as usize].throughput;
+    }
+    let throughput = Vec3x8::from_lanes(&throughput);
+    let wi = frame.to_local(lights.wi);
+    let (f, bsdf_pdf) = lambertian.eval_pdf(wo, wi);
+    let one = f32x8::ONE;
+    let weight = match v.strategy {
+        Strategy::Mis => {
+            let w = lights.pdf / (lights.pdf + bsdf_pdf);
+            select(lights.delta, one, select(w.is_finite(), w, f32x8::ZERO))
+        }
+        Strategy::Light => one,
+        Strategy::Bsdf => select(lights.delta, one, f32x8::ZERO),
+    };
+    let value = (throughput * f * lights.radiance).scale(weight / lights.pdf);
+    let lit = (lights.valid & (wi.z * lights.wi.dot(it.ng)).simd_gt(f32x8::ZERO) & value.non_zero()).to_bitmask();
+    let (value, shadow_org) = (value.lanes(), origins.towards(lights.wi).lanes());
+
+    // An `if`, not `bool::then`: its closure may stay out of line, without the copy's features.
+    let next = if v.continue_paths {
+        let bs = lambertian.sample(wo, u_dir);
+        let wi = frame.to_world(bs.wi);
+        let valid = bs.valid & (bs.wi.z * wi.dot(it.ng)).simd_gt(f32x8::ZERO);
+        Some((valid.to_bitmask(), wi.lanes(), origins.towards(wi).lanes(), bs.pdf.to_array()))
+    } else {
+        None
+    };
+
+    for i in 0..n {
+        let (path, prim) = (lanes.paths[i], lanes.hits[i].prim);
+        let state = &mut paths[path as usize];
+        if lit & (1 << i) != 0 {
+            let ls = samples[i].as_ref().expect("a lit lane has a light sample");
+            out.shadow(state, path, prim, shadow_org[i], ls, value[i]);
+        }
+        if let Some((valid, wi, org, pdf)) = &next {
+            if valid & (1 << i) != 0 {
+                state.throughput *= lanes.albedo[i];
+                out.next(state, path, prim, p[i], org[i], wi[i], Pdf::SolidAngle(pdf[i]));
+            }
+        }
+    }
+}
+
+/// Eight light samples as lanes; a missing sample is a lane outside `valid` with harmless
+/// values (a unit direction, density 1).
+struct LightLanes {
+    wi: Vec3x8,
+    radiance: Vec3x8,
+    /// `Pdf::value`.
+    pdf: f32x8,
+    delta: f32x8,
+    valid: f32x8,
+}
+
+impl LightLanes {
+    // A loop, not `array::map`, as in `Vec3x8::from_lanes`.
+    #[inline(always)]
+    fn new(samples: &[Option<LightSample>; LANES]) -> LightLanes {
+        const TRUE: f32 = f32::from_bits(u32::MAX);
+        let (mut wi, mut radiance) = ([Vec3A::Z; LANES], [Vec3A::ZERO; LANES]);
+        let (mut pdf, mut delta, mut valid) = ([1.0; LANES], [0.0; LANES], [0.0; LANES]);
+        for (i, sample) in samples.iter().enumerate() {
+            if let Some(s) = sample {
+                (wi[i], radiance[i], pdf[i], valid[i]) = (s.wi, s.radiance, s.pdf.value(), TRUE);
+                if s.pdf.is_delta() {
+                    delta[i] = TRUE;
+                }
+            }
+        }
+        LightLanes {
+            wi: Vec3x8::from_lanes(&wi),
+            radiance: Vec3x8::from_lanes(&radiance),
+            pdf: f32x8::from(pdf),
+            delta: f32x8::from(delta),
+            valid: f32x8::from(valid),
         }
     }
 }

@@ -71,6 +71,18 @@ pub struct Interaction {
     pub material: u32,
 }
 
+/// The values of `values` at each lane's three corners, as lanes per corner.
+#[inline(always)]
+fn gather_corners(values: &[Vec3A], corners: &[[u32; 3]; LANES]) -> [Vec3x8; 3] {
+    let mut v = [[Vec3A::ZERO; LANES]; 3];
+    for (i, c) in corners.iter().enumerate() {
+        for k in 0..3 {
+            v[k][i] = values[c[k] as usize];
+        }
+    }
+    [Vec3x8::from_lanes(&v[0]), Vec3x8::from_lanes(&v[1]), Vec3x8::from_lanes(&v[2])]
+}
+
 /// `Interaction` for eight lanes, without texture coordinates or material.
 #[derive(Clone, Copy, Debug)]
 pub struct InteractionX8 {
@@ -241,16 +253,20 @@ impl Scene {
     /// read hit by hit; the arithmetic runs in lanes, with the scalar code's bits.
     #[inline(always)]
     pub fn interactions_x8(&self, hits: &[Hit; LANES], wo: Vec3x8) -> InteractionX8 {
-        let corners = hits.map(|hit| self.triangles[hit.prim as usize]);
-        let gather = |values: &[Vec3A], corner: usize| Vec3x8::from_lanes(&corners.map(|c| values[c[corner] as usize]));
-        let (b1, b2) = (f32x8::from(hits.map(|h| h.u)), f32x8::from(hits.map(|h| h.v)));
+        // Loops, not `array::map`, as in `Vec3x8::from_lanes`.
+        let (mut corners, mut ng, mut b1, mut b2) = ([[0; 3]; LANES], [Vec3A::ZERO; LANES], [0.0; LANES], [0.0; LANES]);
+        for (i, hit) in hits.iter().enumerate() {
+            (corners[i], ng[i], b1[i], b2[i]) = (self.triangles[hit.prim as usize], self.face_normals[hit.prim as usize], hit.u, hit.v);
+        }
+        let (b1, b2) = (f32x8::from(b1), f32x8::from(b2));
         let b0 = f32x8::ONE - b1 - b2;
-        let positions = &self.positions[..];
-        let p = ErrPointX8::from_barycentric(gather(positions, 0), gather(positions, 1), gather(positions, 2), b0, b1, b2);
-        let ng = Vec3x8::from_lanes(&hits.map(|hit| self.face_normals[hit.prim as usize]));
+        let p = gather_corners(&self.positions, &corners);
+        let p = ErrPointX8::from_barycentric(p[0], p[1], p[2], b0, b1, b2);
+        let ng = Vec3x8::from_lanes(&ng);
         let ns = match &self.normals {
             Some(n) => {
-                let ns = gather(n, 0).scale(b0) + gather(n, 1).scale(b1) + gather(n, 2).scale(b2);
+                let n = gather_corners(n, &corners);
+                let ns = n[0].scale(b0) + n[1].scale(b1) + n[2].scale(b2);
                 let rcp = f32x8::ONE / ns.dot(ns).sqrt();
                 let ns = Vec3x8::select(rcp.is_finite() & rcp.simd_gt(f32x8::ZERO), ns.scale(rcp), ng);
                 let ns = Vec3x8::select(ns.dot(ng).simd_lt(f32x8::ZERO), -ns, ns);
