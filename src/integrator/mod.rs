@@ -516,15 +516,19 @@ mod tests {
                 let job = crate::cli::prepare(&options, &crate::scene::load(&path).unwrap()).unwrap();
                 let backend = crate::accel::build(BackendKind::Bvh, &job.scene.mesh(), BuildOptions::default()).unwrap();
                 let mut wave = Wavefront::new(&job.scene, &job.camera, backend.as_ref(), &job.settings);
-                let pixels = crate::camera::pixels_in_blocks(8..24, 8..24);
-                let mut render = |lanes: bool| {
+                let mut render = |lanes: bool, pixels: &[(u32, u32)], spp: u32| {
                     wave.use_lanes = lanes;
                     let mut sums = vec![PixelSums::default(); pixels.len()];
                     let mut targets: Vec<&mut PixelSums> = sums.iter_mut().collect();
-                    render_tile(&mut wave, &pixels, &mut targets, &mut [], &[8; 256]);
+                    render_tile(&mut wave, pixels, &mut targets, &mut [], &vec![spp; pixels.len()]);
                     bits(&sums)
                 };
-                assert!(render(true) == render(false), "{rel} {extra:?}: the lanes change the image");
+                // A full tile, then a few paths after it: a short wavefront must not read what
+                // a longer one left in the lanes.
+                let (tile, few) = (crate::camera::pixels_in_blocks(8..24, 8..24), [(3, 5), (17, 9), (30, 30)]);
+                assert!(render(true, &tile, 8) == render(false, &tile, 8), "{rel} {extra:?}: the lanes change the image");
+                assert!(render(false, &tile, 8) == render(true, &tile, 8), "{rel} {extra:?}: the lanes change the image");
+                assert!(render(true, &few, 1) == render(false, &few, 1), "{rel} {extra:?}: the lanes change a short wavefront");
             }
         }
     }

@@ -398,8 +398,9 @@ fn shade_lanes(v: &Vertex, lanes: &mut Lanes, paths: &mut [PathState], out: &mut
     let (scene, base) = (v.scene, v.base);
     let n = lanes.len;
     // Unused lanes repeat lane 0, so that they compute harmless values; nothing reads them.
+    // Their paths too: what a longer wavefront left there may be out of this one's range.
     for i in n..LANES {
-        (lanes.hits[i], lanes.wo[i], lanes.albedo[i]) = (lanes.hits[0], lanes.wo[0], lanes.albedo[0]);
+        (lanes.paths[i], lanes.hits[i], lanes.wo[i], lanes.albedo[i]) = (lanes.paths[0], lanes.hits[0], lanes.wo[0], lanes.albedo[0]);
     }
     let wo_world = Vec3x8::from_lanes(&lanes.wo);
     let it = scene.interactions_x8(&lanes.hits, wo_world);
