@@ -7,6 +7,7 @@ use crate::bsdf::{Bsdf, LambertianX8};
 use crate::camera::Camera;
 use crate::geometry::{Frame, FrameX8};
 use crate::light::{LightCollection, LightSample};
+use crate::material::Material;
 use crate::sampler::{pixel_key, SampleStream};
 use crate::sampling::{balance_weight, Pdf};
 use crate::scene::{Interaction, Scene};
@@ -193,7 +194,6 @@ impl<'a> Wavefront<'a> {
         shadow_values.clear();
         let vertex = Vertex { scene, strategy, base, continue_paths };
         let mut out = Outputs { next_live, next_rays, shadow_rays, shadow_values };
-        lanes.len = 0;
         for ((&path, ray), hit) in live.iter().zip(rays.iter()).zip(hits.iter()) {
             let state = &mut paths[path as usize];
             if !hit.is_hit() {
@@ -233,7 +233,7 @@ impl<'a> Wavefront<'a> {
                     if state.features_pending {
                         // Only after a specular chain longer than rr_depth.
                         let it = scene.interaction(hit, -ray.dir);
-                        record_features(state, depth, hit, ray, &it, &scene.materials[it.material as usize].bsdf(it.uv));
+                        record_features(state, depth, hit, ray, &it, &material.bsdf(it.uv));
                     }
                     continue;
                 }
@@ -245,10 +245,9 @@ impl<'a> Wavefront<'a> {
                     lanes.push(path, *hit, -ray.dir, albedo);
                     if lanes.len == LANES {
                         shade_lanes(&vertex, lanes, paths, &mut out);
-                        lanes.len = 0;
                     }
                 }
-                _ => shade_vertex(&vertex, state, path, depth, hit, ray, &mut out),
+                _ => shade_vertex(&vertex, state, path, depth, hit, ray, material, &mut out),
             }
         }
         if lanes.len > 0 {
@@ -312,9 +311,11 @@ impl Outputs<'_> {
 }
 
 /// One light sample (if the BSDF has a smooth lobe) and one BSDF sample (if `continue_paths`)
-/// at the vertex `hit` of `path`, which arrived along `ray`: any BSDF, one path at a time.
+/// at the vertex `hit` of `path`, which arrived along `ray`, on `material`: any BSDF, one path
+/// at a time.
 #[inline(always)]
-fn shade_vertex(v: &Vertex, state: &mut PathState, path: u32, depth: u32, hit: &Hit, ray: &Ray, out: &mut Outputs) {
+#[allow(clippy::too_many_arguments)]
+fn shade_vertex(v: &Vertex, state: &mut PathState, path: u32, depth: u32, hit: &Hit, ray: &Ray, material: &Material, out: &mut Outputs) {
     let (scene, strategy, base, stream) = (v.scene, v.strategy, v.base, state.stream);
     let lights = &scene.lights;
     // Camera and BSDF-sampled directions are unit already.
@@ -323,7 +324,7 @@ fn shade_vertex(v: &Vertex, state: &mut PathState, path: u32, depth: u32, hit: &
     let ng = it.ng;
     let frame = Frame::from_normal(it.ns);
     let wo = frame.to_local(wo_world);
-    let bsdf = scene.materials[it.material as usize].bsdf(it.uv);
+    let bsdf = material.bsdf(it.uv);
     if state.features_pending {
         record_features(state, depth, hit, ray, &it, &bsdf);
     }
@@ -389,7 +390,7 @@ impl Lanes {
     }
 }
 
-/// `shade_vertex` for the `lanes.len` waiting Lambertian vertices: hit reconstruction, the
+/// `shade_vertex` for the `lanes.len` waiting Lambertian vertices, which it empties: hit reconstruction, the
 /// shading frame, BSDF evaluation and sampling, the MIS weights and the next rays' origins in
 /// eight lanes, with the scalar code's bits. Light sampling (any light kind, a
 /// data-dependent choice) and the random draws stay per path.
@@ -428,15 +429,7 @@ fn shade_lanes(v: &Vertex, lanes: &mut Lanes, paths: &mut [PathState], out: &mut
     let throughput = Vec3x8::from_lanes(&throughput);
     let wi = frame.to_local(lights.wi);
     let (f, bsdf_pdf) = lambertian.eval_pdf(wo, wi);
-    let one = f32x8::ONE;
-    let weight = match v.strategy {
-        Strategy::Mis => {
-            let w = lights.pdf / (lights.pdf + bsdf_pdf);
-            select(lights.delta, one, select(w.is_finite(), w, f32x8::ZERO))
-        }
-        Strategy::Light => one,
-        Strategy::Bsdf => select(lights.delta, one, f32x8::ZERO),
-    };
+    let weight = light_weight_x8(v.strategy, &lights, bsdf_pdf);
     let value = (throughput * f * lights.radiance).scale(weight / lights.pdf);
     let lit = (lights.valid & (wi.z * lights.wi.dot(it.ng)).simd_gt(f32x8::ZERO) & value.non_zero()).to_bitmask();
     let (value, shadow_org) = (value.lanes(), origins.towards(lights.wi).lanes());
@@ -465,6 +458,7 @@ fn shade_lanes(v: &Vertex, lanes: &mut Lanes, paths: &mut [PathState], out: &mut
             }
         }
     }
+    lanes.len = 0;
 }
 
 /// Eight light samples as lanes; a missing sample is a lane outside `valid` with harmless
@@ -526,6 +520,22 @@ fn light_weight(strategy: Strategy, pdf: Pdf, bsdf_pdf: impl FnOnce() -> f32) ->
         Strategy::Mis => balance_weight(pdf, bsdf_pdf),
         Strategy::Light => 1.0,
         Strategy::Bsdf => balance_weight(pdf, || f32::INFINITY),
+    }
+}
+
+/// `light_weight` lane by lane, for the light samples `lights` whose BSDF densities are
+/// `bsdf_pdf`: `balance_weight`'s delta, finite and infinite cases as masks.
+#[inline(always)]
+fn light_weight_x8(strategy: Strategy, lights: &LightLanes, bsdf_pdf: f32x8) -> f32x8 {
+    let one = f32x8::ONE;
+    match strategy {
+        Strategy::Mis => {
+            let w = lights.pdf / (lights.pdf + bsdf_pdf);
+            select(lights.delta, one, select(w.is_finite(), w, f32x8::ZERO))
+        }
+        Strategy::Light => one,
+        // p/(p + ∞) = 0 for a finite density.
+        Strategy::Bsdf => select(lights.delta, one, f32x8::ZERO),
     }
 }
 
