@@ -29,8 +29,8 @@ use crate::accel::{Backend, BuildOptions, Coherence, Hit, Mesh, Quality, Ray};
 use crate::error::Error;
 use embree4_sys as sys;
 use glam::Vec3A;
-use wide::f32x4;
 use std::ffi::CString;
+use wide::f32x4;
 
 /// Packet width for incoherent closest-hit batches. On random rays through a 1M-triangle sphere,
 /// rtcIntersect8 beat rtcIntersect1 by 12-14% (1 and 2 threads) and matched 4 and 16.
@@ -126,7 +126,7 @@ impl<const N: usize> RayLanes<N> {
     fn set(&mut self, rays: &[Ray], closed_start: bool) {
         // A full packet goes four rays at a time through 4×4 transposes (a ray's fields to
         // lanes): 13% fewer instructions than a field at a time, the same lanes.
-        if rays.len() == N && N % 4 == 0 {
+        if rays.len() == N && N.is_multiple_of(4) {
             for (quad, rays) in rays.chunks_exact(4).enumerate() {
                 self.set_quad(4 * quad, rays.try_into().expect("chunks of four"));
             }
