@@ -12,7 +12,7 @@ fn replay(target: &str, run: Target) -> Vec<String> {
     let mut inputs: Vec<PathBuf> = std::fs::read_dir(&corpus).expect("the committed corpus").map(|e| e.unwrap().path()).collect();
     inputs.sort();
     assert!(inputs.len() >= 10, "{}: only {} inputs", corpus.display(), inputs.len());
-    let dir = std::env::temp_dir().join(format!("fastpt-test-{}-fuzz-{target}", std::process::id()));
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("fastpt-test-fuzz-{target}"));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let (mut refused, mut panicked) = (0, Vec::new());

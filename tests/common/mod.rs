@@ -81,9 +81,11 @@ pub fn write_scene(dir: &Path, obj: &str, mtl: Option<&str>) -> PathBuf {
 
 pub const TRIANGLE: &str = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
 
-/// A scratch directory unique to one test.
+/// A scratch directory unique to one test, emptied first. It lives in Cargo's scratch folder
+/// for tests (`target/tmp`), under a name without the process id, so that each run reuses the
+/// last run's folders instead of leaving new ones in the system's temp folder.
 pub fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("fastpt-test-{}-{name}", std::process::id()));
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("fastpt-test-{name}"));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
