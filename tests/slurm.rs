@@ -1,12 +1,13 @@
 //! `scripts/slurm-render` on a real single-node Slurm cluster (`scripts/slurm-test-cluster`):
 //! the Cornell box as 4 shards gives the bytes of one render; a shard that fails gets the
 //! merge cancelled and is named with the command that reruns it, and rerunning it gives the
-//! bytes of one render again. Where Slurm is not installed or cannot start, the test says
-//! so on the terminal (past the test harness's capture) and skips.
+//! bytes of one render again. Where Slurm is not installed (or the test is not root), the
+//! test says so on the terminal (past the test harness's capture) and skips; where it is
+//! installed but the cluster does not come up, the test fails.
 
 mod common;
 
-use common::{scene_path, stderr, temp_dir};
+use common::{scene_path, stderr};
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -16,14 +17,16 @@ fn script(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts").join(name)
 }
 
-/// Stops the cluster whatever happens to the test.
+/// Stops the cluster and removes the scratch folder it runs in, whatever happens to the test.
 struct Cluster {
     dir: PathBuf,
+    scratch: PathBuf,
 }
 
 impl Drop for Cluster {
     fn drop(&mut self) {
         let _ = Command::new(script("slurm-test-cluster")).arg("stop").arg(&self.dir).status();
+        let _ = std::fs::remove_dir_all(&self.scratch);
     }
 }
 
@@ -34,15 +37,21 @@ fn loudly(message: &str) {
 
 #[test]
 fn slurm_renders_shards_merges_them_and_names_a_failed_shard() {
-    let dir = temp_dir("slurm");
+    // In the system's temp folder, not Cargo's target/tmp: munged and slurmd run as their own
+    // users, who cannot enter a private checkout (a `mktemp -d` clone is mode 0700).
+    let dir = std::env::temp_dir().join(format!("fastpt-test-{}-slurm", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
     let start = Instant::now();
     let cluster_dir = dir.join("cluster");
     let up = Command::new(script("slurm-test-cluster")).arg("start").arg(&cluster_dir).output().unwrap();
-    let _cluster = Cluster { dir: cluster_dir.clone() };
-    if !up.status.success() {
-        loudly(&format!("SKIPPED: no Slurm cluster could be brought up here: {}", stderr(&up).trim()));
+    let _cluster = Cluster { dir: cluster_dir.clone(), scratch: dir.clone() };
+    // Exit code 3: Slurm is not available here (see the script).
+    if up.status.code() == Some(3) {
+        loudly(&format!("SKIPPED: Slurm is not available here: {}", stderr(&up).trim()));
         return;
     }
+    assert!(up.status.success(), "Slurm is installed but the test cluster did not come up: {}", stderr(&up).trim());
     let conf = cluster_dir.join("slurm.conf");
     let bin = env!("CARGO_BIN_EXE_fastpt");
     let scene = scene_path("cornell-box/cornell-box.obj");
