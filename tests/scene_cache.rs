@@ -3,17 +3,10 @@
 
 mod common;
 
-use common::{fastpt, scene_path, stderr};
+use common::{fastpt, scene_path, stderr, temp_dir};
 use fastpt::scene::{load, load_cached, CacheUse, SceneCache};
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
-
-fn fresh_dir(name: &str) -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("fastpt-scene-cache-{name}"));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
 
 #[test]
 fn a_hit_loads_the_scene_a_parse_loads_for_every_shipped_scene() {
@@ -25,7 +18,7 @@ fn a_hit_loads_the_scene_a_parse_loads_for_every_shipped_scene() {
         .collect();
     scenes.sort();
     assert!(scenes.len() >= 5, "{scenes:?}");
-    let dir = fresh_dir("shipped");
+    let dir = temp_dir("scene-cache-shipped");
     // Every size cached, so these small scenes (normals, textures, several MTLs) all go through it.
     let cache = SceneCache { dir: dir.clone(), min_bytes: 0 };
     for scene in &scenes {
@@ -64,7 +57,7 @@ fn write_grid(dir: &Path) -> PathBuf {
 
 #[test]
 fn the_cli_reuses_an_entry_only_while_the_scene_is_unchanged() {
-    let dir = fresh_dir("cli");
+    let dir = temp_dir("scene-cache-cli");
     let scene = write_grid(&dir);
     let cache = dir.join("cache");
     let render = |name: &str, cache_flag: &Path| -> (bool, Vec<u8>) {

@@ -237,11 +237,6 @@ impl Scene {
         Mesh { positions: self.positions.clone(), indices: self.triangles.clone() }
     }
 
-    #[inline]
-    pub fn material_of(&self, tri: u32) -> &Material {
-        &self.materials[self.triangle_material[tri as usize] as usize]
-    }
-
     /// The material of triangle `prim`.
     #[inline]
     pub fn material(&self, prim: u32) -> &Material {
