@@ -194,6 +194,7 @@ impl<'a> Wavefront<'a> {
         shadow_values.clear();
         let vertex = Vertex { scene, strategy, base, continue_paths };
         let mut out = Outputs { next_live, next_rays, shadow_rays, shadow_values };
+        scene.prefetch_hits(hits);
         for ((&path, ray), hit) in live.iter().zip(rays.iter()).zip(hits.iter()) {
             let state = &mut paths[path as usize];
             if !hit.is_hit() {
