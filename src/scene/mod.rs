@@ -109,29 +109,48 @@ pub struct ExtraLights {
 /// Sorting the corner sets finds them in parallel, where a hash set of them took 0.4 s of a
 /// 1.3M-triangle load.
 fn duplicates(desc: &SceneDesc) -> Vec<bool> {
-    // Every triangle's, so that rayon writes the list in place: filtering out the zero-area
-    // ones first made it collect pieces and join them, twice the list's 40 bytes a triangle
-    // at the peak of a load. Equal corner sets have equal areas, so the area is asked only of
-    // the (few) repeats.
-    let mut corners: Vec<([[u32; 3]; 3], u32)> = desc
-        .triangles
-        .par_iter()
-        .enumerate()
-        .map(|(i, tri)| {
-            let mut corners = tri.map(|v| (desc.positions[v as usize] + Vec3A::ZERO).to_array().map(f32::to_bits));
-            corners.sort_unstable();
-            (corners, i as u32)
-        })
-        .collect();
-    // Equal corner sets end up adjacent, the earliest triangle first.
-    corners.par_sort_unstable();
+    // Sorting 16-byte (hash, index) records, not the 40-byte corner sets themselves: on the
+    // 1.3M-triangle sphere that sort was the largest item of a load from the scene cache.
+    // Every triangle's, so that rayon writes the list in place (filtering out the zero-area
+    // ones first made it collect pieces and join them).
+    let mut records: Vec<(u64, u32)> = (0..desc.triangles.len() as u32).into_par_iter().map(|i| (corner_hash(&corner_set(desc, i)), i)).collect();
+    records.par_sort_unstable();
+    duplicates_among(desc, &records, |i| corner_set(desc, i))
+}
+
+/// `duplicates` from `records`, the (hash of `corners(i)`, i) of every triangle i sorted: a
+/// triangle is a duplicate if an earlier one has its corner set (the same hash, then the same
+/// corners, so that a collision is no duplicate) and its area is positive. Equal corner sets
+/// have equal areas, so the area is asked only of the (few) repeats.
+fn duplicates_among(desc: &SceneDesc, records: &[(u64, u32)], corners: impl Fn(u32) -> [[u32; 3]; 3]) -> Vec<bool> {
     let mut duplicate = vec![false; desc.triangles.len()];
-    for pair in corners.windows(2) {
-        if pair[0].0 == pair[1].0 && with_area(desc, &desc.triangles[pair[1].1 as usize]).is_some() {
-            duplicate[pair[1].1 as usize] = true;
+    for run in records.chunk_by(|a, b| a.0 == b.0).filter(|run| run.len() > 1) {
+        for (j, &(_, later)) in run.iter().enumerate().skip(1) {
+            let own = corners(later);
+            if run[..j].iter().any(|&(_, earlier)| corners(earlier) == own) && with_area(desc, &desc.triangles[later as usize]).is_some() {
+                duplicate[later as usize] = true;
+            }
         }
     }
     duplicate
+}
+
+/// Triangle `i`'s corner positions as bits (−0 as +0), in order, so that equal sets compare
+/// equal whatever the winding or the vertices' indices.
+#[inline]
+fn corner_set(desc: &SceneDesc, i: u32) -> [[u32; 3]; 3] {
+    let mut corners = desc.triangles[i as usize].map(|v| (desc.positions[v as usize] + Vec3A::ZERO).to_array().map(f32::to_bits));
+    corners.sort_unstable();
+    corners
+}
+
+#[inline]
+fn corner_hash(corners: &[[u32; 3]; 3]) -> u64 {
+    let mut bytes = [0u8; 36];
+    for (chunk, word) in bytes.chunks_exact_mut(4).zip(corners.as_flattened()) {
+        chunk.copy_from_slice(&word.to_le_bytes());
+    }
+    xxhash_rust::xxh3::xxh3_64(&bytes)
 }
 
 /// Triangle `tri`'s corners, their cross product and its area, if the area is positive and
@@ -357,6 +376,10 @@ mod tests {
             sources: Vec::new(),
         };
         assert_eq!(duplicates(&desc), [false, true, false, true, false, false]);
+        // Every hash colliding: only equal corner sets make duplicates.
+        let mut records: Vec<(u64, u32)> = (0..desc.triangles.len() as u32).map(|i| (7, i)).collect();
+        records.sort_unstable();
+        assert_eq!(duplicates_among(&desc, &records, |i| corner_set(&desc, i)), [false, true, false, true, false, false]);
     }
 
     #[test]
