@@ -112,13 +112,20 @@ impl SceneCache {
         self.dir.join(format!("{:016x}.fpsc", xxh3_64(absolute.as_os_str().as_bytes())))
     }
 
-    /// The entry for the OBJ at `obj_path` whose contents hash to `obj_hash`, if there is a
-    /// valid one. The caller checks its MTLs' hashes as it reads them.
-    pub fn get(&self, obj_path: &Path, obj_hash: u128) -> Option<Entry> {
-        let file = File::open(self.entry_path(obj_path)).ok()?;
-        let len = file.metadata().ok()?.len();
-        let (entry, hash) = decode(BufReader::with_capacity(PIECE, file), len)?;
-        (hash == obj_hash).then_some(entry)
+    /// The entry for the OBJ at `obj_path`, if there is a valid one and the OBJ hash it
+    /// recorded is what `obj_hash` computes (`None`: no entry). The caller checks its MTLs'
+    /// hashes as it reads them. Hashing the OBJ and reading the entry run side by side: on a
+    /// hit each reads a file of tens or hundreds of MB.
+    pub fn get(&self, obj_path: &Path, obj_hash: impl FnOnce() -> Option<u128> + Send) -> Option<Entry> {
+        let read = || {
+            let file = File::open(self.entry_path(obj_path)).ok()?;
+            let len = file.metadata().ok()?.len();
+            decode(BufReader::with_capacity(PIECE, file), len)
+        };
+        match rayon::join(obj_hash, read) {
+            (Some(obj_hash), Some((entry, hash))) if hash == obj_hash => Some(entry),
+            _ => None,
+        }
     }
 
     /// Writes the entry for the OBJ at `obj_path` atomically: a reader sees the old entry, the
@@ -348,16 +355,17 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("fastpt-cache-test-{}", std::process::id()));
         let cache = SceneCache { dir: dir.clone(), min_bytes: 0 };
         let obj = Path::new("scenes/x.obj");
-        assert_eq!(cache.get(obj, 42), None, "an empty cache");
+        assert_eq!(cache.get(obj, || Some(42)), None, "an empty cache");
         cache.put(obj, 42, &entry()).unwrap();
-        assert_eq!(cache.get(obj, 42), Some(entry()));
-        assert_eq!(cache.get(obj, 43), None, "the OBJ changed");
-        assert_eq!(cache.get(Path::new("scenes/y.obj"), 42), None, "another OBJ path");
+        assert_eq!(cache.get(obj, || Some(42)), Some(entry()));
+        assert_eq!(cache.get(obj, || Some(43)), None, "the OBJ changed");
+        assert_eq!(cache.get(obj, || None), None, "the OBJ unreadable");
+        assert_eq!(cache.get(Path::new("scenes/y.obj"), || Some(42)), None, "another OBJ path");
         // Putting again replaces the entry in place: one file per OBJ path, no temporaries left.
         let mut changed = entry();
         changed.meshes.pop();
         cache.put(obj, 43, &changed).unwrap();
-        assert_eq!(cache.get(obj, 43), Some(changed));
+        assert_eq!(cache.get(obj, || Some(43)), Some(changed));
         assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
         std::fs::remove_dir_all(&dir).unwrap();
     }

@@ -68,7 +68,7 @@ fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>, cache:
     let cache = cache.filter(|c| std::fs::metadata(obj_path).is_ok_and(|m| m.is_file() && c.covers(m.len())));
     // A hit hashes the OBJ as it reads it, never holding its text: the text is three times the
     // entry, and its freed pages would stay in the heap.
-    let hit = cache.and_then(|c| cached(c, obj_path, cache::file_hash(obj_path).ok()?));
+    let hit = cache.and_then(|c| cached(c, obj_path));
     let from_cache = hit.is_some();
     let (meshes, materials, mtls, put) = match hit {
         Some((entry, materials)) => (entry.meshes, Ok(materials), entry.mtls, None),
@@ -155,10 +155,10 @@ fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>, cache:
     Ok((desc, cache_use))
 }
 
-/// The valid cache entry of the OBJ at `obj_path` with contents hash `hash`, and its MTLs'
+/// The valid cache entry of the OBJ at `obj_path` for its current contents, and its MTLs'
 /// materials, read afresh (they are small) once each is found to have its recorded hash.
-fn cached(cache: &SceneCache, obj_path: &Path, hash: u128) -> Option<(Entry, Vec<tobj::Material>)> {
-    let entry = cache.get(obj_path, hash)?;
+fn cached(cache: &SceneCache, obj_path: &Path) -> Option<(Entry, Vec<tobj::Material>)> {
+    let entry = cache.get(obj_path, || cache::file_hash(obj_path).ok())?;
     let mut materials = Vec::new();
     for mtl in &entry.mtls {
         let text = super::read_text(&mtl.path).ok()?;
