@@ -377,7 +377,10 @@ impl Accumulator {
     /// standard error is that variance times `weight_sq`; a pixel whose weights are not all
     /// spent (a render stopped early) is normalized by them.
     pub fn film(&self) -> Film {
-        let moments: Vec<Moments> = self.pixels.iter().map(|p| p.samples.moments()).collect();
+        use rayon::prelude::*;
+        // In parallel: converting the exact sums takes about 0.2 µs a pixel (0.06 s at 512²,
+        // in every render's tail).
+        let moments: Vec<Moments> = self.pixels.par_iter().map(|p| p.samples.moments()).collect();
         let variance = pooled_variance(self.width, self.height, &moments);
         let (mean, variance_of_mean) = match &self.weights {
             None => (
