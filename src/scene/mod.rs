@@ -106,8 +106,8 @@ pub struct ExtraLights {
 
 /// Whether each triangle of `desc` repeats the corners of an earlier one with positive area:
 /// by position, not index, since exporters repeat vertices; -0.0 and 0.0 are one corner.
-/// Sorting the corner sets finds them in parallel, where a hash set of them took 0.4 s of a
-/// 1.3M-triangle load.
+/// Sorting (hash, index) records finds them in parallel, where a hash set of the corner sets
+/// took 0.4 s of a 1.3M-triangle load.
 fn duplicates(desc: &SceneDesc) -> Vec<bool> {
     // Sorting 16-byte (hash, index) records, not the 40-byte corner sets themselves: on the
     // 1.3M-triangle sphere that sort was the largest item of a load from the scene cache.
@@ -115,19 +115,19 @@ fn duplicates(desc: &SceneDesc) -> Vec<bool> {
     // ones first made it collect pieces and join them).
     let mut records: Vec<(u64, u32)> = (0..desc.triangles.len() as u32).into_par_iter().map(|i| (corner_hash(&corner_set(desc, i)), i)).collect();
     records.par_sort_unstable();
-    duplicates_among(desc, &records, |i| corner_set(desc, i))
+    duplicates_among(desc, &records)
 }
 
-/// `duplicates` from `records`, the (hash of `corners(i)`, i) of every triangle i sorted: a
-/// triangle is a duplicate if an earlier one has its corner set (the same hash, then the same
-/// corners, so that a collision is no duplicate) and its area is positive. Equal corner sets
-/// have equal areas, so the area is asked only of the (few) repeats.
-fn duplicates_among(desc: &SceneDesc, records: &[(u64, u32)], corners: impl Fn(u32) -> [[u32; 3]; 3]) -> Vec<bool> {
+/// `duplicates` from `records`, the (hash of `corner_set(i)`, i) of every triangle i, sorted:
+/// a triangle is a duplicate if an earlier one has its corner set (the same hash, then the
+/// same corners, so that a collision is no duplicate) and its area is positive. Equal corner
+/// sets have equal areas, so the area is asked only of the (few) repeats.
+fn duplicates_among(desc: &SceneDesc, records: &[(u64, u32)]) -> Vec<bool> {
     let mut duplicate = vec![false; desc.triangles.len()];
     for run in records.chunk_by(|a, b| a.0 == b.0).filter(|run| run.len() > 1) {
         for (j, &(_, later)) in run.iter().enumerate().skip(1) {
-            let own = corners(later);
-            if run[..j].iter().any(|&(_, earlier)| corners(earlier) == own) && with_area(desc, &desc.triangles[later as usize]).is_some() {
+            let own = corner_set(desc, later);
+            if run[..j].iter().any(|&(_, earlier)| corner_set(desc, earlier) == own) && with_area(desc, &desc.triangles[later as usize]).is_some() {
                 duplicate[later as usize] = true;
             }
         }
@@ -262,9 +262,10 @@ impl Scene {
 
     /// Starts loading what shading reads first of each hit's triangle (its material, corners
     /// and face normal), so that the cache misses of a batch overlap instead of each stalling
-    /// its own vertex: on the 1.3M-triangle sphere, 7% fewer profile samples. Scenes whose
+    /// its own vertex: on the 1.3M-triangle sphere, 6% fewer profile samples. Scenes whose
     /// triangle records fit in the L2 cache skip it, as it would only cost instructions.
     #[inline(always)]
+    #[cfg_attr(not(target_arch = "x86_64"), allow(unused_variables))]
     pub fn prefetch_hits(&self, hits: &[Hit]) {
         #[cfg(target_arch = "x86_64")]
         if self.triangles.len() > PREFETCH_TRIANGLES {
@@ -379,7 +380,7 @@ mod tests {
         // Every hash colliding: only equal corner sets make duplicates.
         let mut records: Vec<(u64, u32)> = (0..desc.triangles.len() as u32).map(|i| (7, i)).collect();
         records.sort_unstable();
-        assert_eq!(duplicates_among(&desc, &records, |i| corner_set(&desc, i)), [false, true, false, true, false, false]);
+        assert_eq!(duplicates_among(&desc, &records), [false, true, false, true, false, false]);
     }
 
     #[test]
