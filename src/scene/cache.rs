@@ -122,7 +122,14 @@ impl SceneCache {
             let len = file.metadata().ok()?.len();
             decode(BufReader::with_capacity(PIECE, file), len)
         };
-        match rayon::join(obj_hash, read) {
+        // The entry is read on this thread, so that its allocations stay in this thread's heap
+        // (read on a rayon worker, they raised the 1.3M sphere's peak memory by 6 MiB).
+        let (obj_hash, read) = std::thread::scope(|scope| {
+            let hashing = scope.spawn(obj_hash);
+            let read = read();
+            (hashing.join().ok().flatten(), read)
+        });
+        match (obj_hash, read) {
             (Some(obj_hash), Some((entry, hash))) if hash == obj_hash => Some(entry),
             _ => None,
         }
