@@ -127,7 +127,8 @@ impl SceneCache {
         let (obj_hash, read) = std::thread::scope(|scope| {
             let hashing = scope.spawn(obj_hash);
             let read = read();
-            (hashing.join().ok().flatten(), read)
+            // A panic while hashing stays a panic, as when the hash ran on this thread.
+            (hashing.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)), read)
         });
         match (obj_hash, read) {
             (Some(obj_hash), Some((entry, hash))) if hash == obj_hash => Some(entry),

@@ -125,10 +125,14 @@ fn duplicates(desc: &SceneDesc) -> Vec<bool> {
 fn duplicates_among(desc: &SceneDesc, records: &[(u64, u32)]) -> Vec<bool> {
     let mut duplicate = vec![false; desc.triangles.len()];
     for run in records.chunk_by(|a, b| a.0 == b.0).filter(|run| run.len() > 1) {
-        for (j, &(_, later)) in run.iter().enumerate().skip(1) {
-            let own = corner_set(desc, later);
-            if run[..j].iter().any(|&(_, earlier)| corner_set(desc, earlier) == own) && with_area(desc, &desc.triangles[later as usize]).is_some() {
-                duplicate[later as usize] = true;
+        // Sorted, not each compared with every earlier one: n log n for any run, even one of
+        // crafted hash collisions.
+        // Equal corner sets end up adjacent, the earliest triangle first.
+        let mut sets: Vec<([[u32; 3]; 3], u32)> = run.iter().map(|&(_, i)| (corner_set(desc, i), i)).collect();
+        sets.sort_unstable();
+        for pair in sets.windows(2) {
+            if pair[0].0 == pair[1].0 && with_area(desc, &desc.triangles[pair[1].1 as usize]).is_some() {
+                duplicate[pair[1].1 as usize] = true;
             }
         }
     }
