@@ -121,7 +121,7 @@ impl Occlusion {
 }
 
 fn compare(positions: &[Vec3A], indices: &[[u32; 3]], rays: &[Ray], coherence: Coherence) -> Agreement {
-    let mesh = Mesh { positions: positions.into(), indices: indices.into() };
+    let mesh = Mesh { positions: positions.to_vec().into(), indices: indices.to_vec().into() };
     let bvh = accel::build(BackendKind::Bvh, &mesh, BuildOptions::default()).unwrap();
     let embree = accel::build(BackendKind::Embree, &mesh, BuildOptions::default()).unwrap();
     let a = intersect_all(bvh.as_ref(), rays, coherence);

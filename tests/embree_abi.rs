@@ -28,7 +28,7 @@ const POSITIONS: [Vec3A; 4] = [Vec3A::new(-1.0, -1.0, 0.0), Vec3A::new(1.0, -1.0
 const INDICES: [[u32; 3]; 2] = [[0, 1, 3], [1, 2, 3]];
 
 fn square(options: BuildOptions) -> EmbreeBackend {
-    embree::build(&Mesh { positions: POSITIONS.into(), indices: INDICES.into() }, options).expect("embree build")
+    embree::build(&Mesh { positions: POSITIONS.to_vec().into(), indices: INDICES.to_vec().into() }, options).expect("embree build")
 }
 
 /// A ray down onto the square at a point that differs per lane; the hit is at t = 1.
@@ -297,11 +297,11 @@ fn build_options_and_bad_meshes() {
     let boxed: Box<dyn Backend> = Box::new(square(BuildOptions { robust: false, quality: Quality::Low }));
     assert!(boxed.describe().ends_with("quality low, robust off"));
 
-    let empty = embree::build(&Mesh { positions: [].into(), indices: [].into() }, BuildOptions::default()).unwrap();
+    let empty = embree::build(&Mesh { positions: Vec::new().into(), indices: Vec::new().into() }, BuildOptions::default()).unwrap();
     let mut hits = [Hit { t: 1.0, prim: 0, u: 0.0, v: 0.0 }; 3];
     empty.intersect(&[lane_ray(0); 3], &mut hits, Coherence::Incoherent);
     assert_eq!(hits, [Hit::MISS; 3]);
 
-    let bad = embree::build(&Mesh { positions: POSITIONS.into(), indices: [[0, 1, 4]].into() }, BuildOptions::default());
+    let bad = embree::build(&Mesh { positions: POSITIONS.to_vec().into(), indices: vec![[0, 1, 4]].into() }, BuildOptions::default());
     assert!(bad.is_err());
 }

@@ -51,8 +51,7 @@ fn reintersections(kind: BackendKind, spread: bool) -> (u64, u64) {
         let Some(ng) = (p1 - p0).cross(p2 - p0).try_normalize() else { continue };
         let indices = [[0u32, 1, 2]];
         let backend =
-            accel::build(kind, &Mesh { positions: positions.as_slice().into(), indices: indices.as_slice().into() }, BuildOptions::default())
-                .unwrap();
+            accel::build(kind, &Mesh { positions: positions.to_vec().into(), indices: indices.to_vec().into() }, BuildOptions::default()).unwrap();
         // Aim at a random point inside from a random origin, as a path would arrive.
         let [b1, b2] = rng.next_2d();
         let (b1, b2) = if b1 + b2 > 1.0 { (1.0 - b1, 1.0 - b2) } else { (b1, b2) };

@@ -33,6 +33,36 @@ fn a_hit_loads_the_scene_a_parse_loads_for_every_shipped_scene() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// The duplicate search's result is part of an entry: a hit must leave out the very triangles
+/// a parse does, and number the rest (and the emitters among them) as a parse does.
+#[test]
+fn a_hit_leaves_out_the_triangles_a_parse_does() {
+    let dir = temp_dir("scene-cache-duplicates");
+    // An emitting quad, then a white one; then the first emitter again in another winding and
+    // the second twice more, and a zero-area triangle between them.
+    let obj = "mtllib d.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\nv 2 0 0\n\
+               usemtl light\nf 1 2 3 4\nusemtl white\nf 5 6 7 8\nusemtl light\nf 3 1 2\nf 1 2 9\nusemtl white\nf 5 6 7\nf 7 5 6\n";
+    std::fs::write(dir.join("d.obj"), obj).unwrap();
+    std::fs::write(dir.join("d.mtl"), "newmtl light\nKd 0 0 0\nKe 1 1 1\nnewmtl white\nKd 0.8 0.8 0.8\n").unwrap();
+    let scene = dir.join("d.obj");
+    let cache = SceneCache { dir: dir.join("cache"), min_bytes: 0 };
+    let parsed = load(&scene).unwrap();
+    assert_eq!(parsed.geometry.duplicates, [4, 6, 7], "the test's duplicates");
+    let (first, written) = load_cached(&scene, Some(&cache)).unwrap();
+    let (second, hit) = load_cached(&scene, Some(&cache)).unwrap();
+    assert_eq!((written, hit), (CacheUse::Written, CacheUse::Hit));
+    assert_eq!(first.geometry, parsed.geometry);
+    assert_eq!(second.geometry, parsed.geometry);
+    let compiled = |desc| {
+        let s = fastpt::scene::Scene::compile(desc, &fastpt::scene::ExtraLights::default(), fastpt::light::LightSelect::Power);
+        (s.triangles.to_vec(), s.duplicate_triangles, s.skipped_triangles, s.lights.len())
+    };
+    assert_eq!(compiled(&second), compiled(&parsed));
+    let (triangles, duplicates, skipped, lights) = compiled(&parsed);
+    assert_eq!((triangles.len(), duplicates, skipped, lights), (4, 3, 1, 2));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 /// A 160×160 grid of quads seen from above, white: an OBJ of more than 4 MiB, so the CLI's
 /// cache takes it.
 fn write_grid(dir: &Path) -> PathBuf {

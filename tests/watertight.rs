@@ -24,7 +24,7 @@ fn rays_from_inside_a_closed_sphere_never_escape() {
     // Off-origin and at two scales, so vertex coordinates are not round numbers.
     for (radius, centre) in [(1.0, Vec3A::new(0.3, -0.2, 0.1)), (1e-3, Vec3A::new(5.0, 5.0, -5.0)), (1e4, Vec3A::new(-3e4, 1e3, 0.0))] {
         let (positions, indices) = icosphere(5, radius, centre);
-        let mesh = Mesh { positions: positions.as_slice().into(), indices: indices.as_slice().into() };
+        let mesh = Mesh { positions: positions.to_vec().into(), indices: indices.to_vec().into() };
         // Rays aimed exactly at vertices and edge midpoints are the hardest: they graze the
         // shared edges. Then random directions from random interior points.
         let mut rays: Vec<Ray> =

@@ -59,8 +59,8 @@ pub enum Coherence {
 /// arrays rather than keep a copy (Embree does: 26 MB less at 1.3M triangles).
 #[derive(Clone, Debug)]
 pub struct Mesh {
-    pub positions: Arc<[Vec3A]>,
-    pub indices: Arc<[[u32; 3]]>,
+    pub positions: Arc<Vec<Vec3A>>,
+    pub indices: Arc<Vec<[u32; 3]>>,
 }
 
 /// Build-time options that trade build time and robustness for speed.

@@ -11,20 +11,25 @@
 //!
 //! The format (little-endian): `FPSC`, `FORMAT` (u32), fastpt's version (u64 length, bytes),
 //! the OBJ's hash (u128); the MTL count (u64), each MTL's path (u64 length, bytes) and hash;
-//! the mesh count (u64), each mesh's material (u32, `u32::MAX` for none) and its positions,
-//! normals, texture coordinates (f32) and indices (u32), each a u64 count then the values;
-//! last, the XXH3-128 of everything before it.
+//! then the scene's `Geometry`, each array a u64 count then its elements: the positions (3
+//! f32), the normals and texture coordinates (a u8, 1 when present, then 3 or 2 f32), the
+//! triangles (3 u32), each triangle's material (u32) and the duplicate triangles (u32); last,
+//! the XXH3-128 of everything before it. The geometry is stored as `load` builds it, so a hit
+//! reads it straight into the arrays the renderer uses, and skips the duplicate search too.
 
+use super::load::Geometry;
+use glam::{Vec2, Vec3A};
 use std::ffi::OsString;
 use std::fs::File;
 use std::io::{BufReader, BufWriter, Read, Write};
 use std::os::unix::ffi::{OsStrExt, OsStringExt};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use xxhash_rust::xxh3::{xxh3_128, xxh3_64, Xxh3Default};
 
 const MAGIC: &[u8; 4] = b"FPSC";
 /// Changes whenever the entry layout or the meaning of a parsed mesh does.
-const FORMAT: u32 = 1;
+const FORMAT: u32 = 2;
 
 /// Where parsed OBJ geometry is cached, and from what size.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -32,17 +37,6 @@ pub struct SceneCache {
     pub dir: PathBuf,
     /// OBJ files smaller than this are not cached.
     pub min_bytes: u64,
-}
-
-/// One mesh as the OBJ parse gives it: tobj's arrays (single-indexed, triangulated) and
-/// material index into the MTLs' materials in the order read.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct ObjMesh {
-    pub positions: Vec<f32>,
-    pub normals: Vec<f32>,
-    pub texcoords: Vec<f32>,
-    pub indices: Vec<u32>,
-    pub material_id: Option<u32>,
 }
 
 /// An MTL the OBJ named, and the hash of its contents.
@@ -55,7 +49,7 @@ pub struct MtlSource {
 /// What an entry holds besides the OBJ's hash.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Entry {
-    pub meshes: Vec<ObjMesh>,
+    pub geometry: Geometry,
     /// In the order the OBJ named them.
     pub mtls: Vec<MtlSource>,
 }
@@ -138,12 +132,12 @@ impl SceneCache {
 
     /// Writes the entry for the OBJ at `obj_path` atomically: a reader sees the old entry, the
     /// new one or none, never part of one.
-    pub fn put(&self, obj_path: &Path, obj_hash: u128, entry: &Entry) -> Result<(), String> {
+    pub fn put(&self, obj_path: &Path, obj_hash: u128, geometry: &Geometry, mtls: &[MtlSource]) -> Result<(), String> {
         let path = self.entry_path(obj_path);
         std::fs::create_dir_all(&self.dir).map_err(|e| format!("{}: {e}", self.dir.display()))?;
         let temporary = path.with_extension(format!("fpsc.{}.tmp", std::process::id()));
         let written = File::create(&temporary)
-            .and_then(|file| encode(BufWriter::with_capacity(PIECE, file), obj_hash, entry))
+            .and_then(|file| encode(BufWriter::with_capacity(PIECE, file), obj_hash, geometry, mtls))
             .and_then(|()| std::fs::rename(&temporary, &path));
         if written.is_err() {
             let _ = std::fs::remove_file(&temporary);
@@ -169,41 +163,72 @@ impl<W: Write> Writer<W> {
         self.put(bytes)
     }
 
-    /// A count, then the values, a piece at a time.
-    fn words<T: Copy>(&mut self, values: &[T], to: fn(T) -> [u8; 4]) -> std::io::Result<()> {
+    /// A count, then each value's `B` bytes, a piece at a time.
+    fn records<T, const B: usize>(&mut self, values: &[T], to: fn(&T) -> [u8; B]) -> std::io::Result<()> {
         self.put(&(values.len() as u64).to_le_bytes())?;
         let mut piece = Vec::with_capacity(PIECE);
-        for chunk in values.chunks(PIECE / 4) {
+        for chunk in values.chunks(PIECE / B) {
             piece.clear();
-            piece.extend(chunk.iter().flat_map(|&v| to(v)));
+            for value in chunk {
+                piece.extend_from_slice(&to(value));
+            }
             self.put(&piece)?;
         }
         Ok(())
     }
+
+    /// `records`, after a u8 saying whether there are any (1) or not (0).
+    fn optional<T, const B: usize>(&mut self, values: Option<&[T]>, to: fn(&T) -> [u8; B]) -> std::io::Result<()> {
+        self.put(&[values.is_some() as u8])?;
+        values.map_or(Ok(()), |v| self.records(v, to))
+    }
 }
 
-fn encode(out: impl Write, obj_hash: u128, entry: &Entry) -> std::io::Result<()> {
+fn floats<const N: usize, const B: usize>(values: [f32; N]) -> [u8; B] {
+    let mut bytes = [0; B];
+    for (chunk, v) in bytes.chunks_exact_mut(4).zip(values) {
+        chunk.copy_from_slice(&v.to_le_bytes());
+    }
+    bytes
+}
+
+fn words<const N: usize, const B: usize>(values: [u32; N]) -> [u8; B] {
+    floats(values.map(f32::from_bits))
+}
+
+fn encode(out: impl Write, obj_hash: u128, geometry: &Geometry, mtls: &[MtlSource]) -> std::io::Result<()> {
     let mut w = Writer { inner: out, hasher: Xxh3Default::new() };
     w.put(MAGIC)?;
     w.put(&FORMAT.to_le_bytes())?;
     w.bytes(env!("CARGO_PKG_VERSION").as_bytes())?;
     w.put(&obj_hash.to_le_bytes())?;
-    w.put(&(entry.mtls.len() as u64).to_le_bytes())?;
-    for mtl in &entry.mtls {
+    w.put(&(mtls.len() as u64).to_le_bytes())?;
+    for mtl in mtls {
         w.bytes(mtl.path.as_os_str().as_bytes())?;
         w.put(&mtl.hash.to_le_bytes())?;
     }
-    w.put(&(entry.meshes.len() as u64).to_le_bytes())?;
-    for mesh in &entry.meshes {
-        w.put(&mesh.material_id.unwrap_or(u32::MAX).to_le_bytes())?;
-        for floats in [&mesh.positions, &mesh.normals, &mesh.texcoords] {
-            w.words(floats, f32::to_le_bytes)?;
-        }
-        w.words(&mesh.indices, u32::to_le_bytes)?;
-    }
+    let g = geometry;
+    w.records(&g.positions, |p| floats::<3, 12>(p.to_array()))?;
+    w.optional(g.normals.as_deref().map(Vec::as_slice), |n| floats::<3, 12>(n.to_array()))?;
+    w.optional(g.uvs.as_deref(), |t| floats::<2, 8>(t.to_array()))?;
+    w.records(&g.triangles, |t| words::<3, 12>(*t))?;
+    w.records(&g.triangle_material, |&m| words::<1, 4>([m]))?;
+    w.records(&g.duplicates, |&d| words::<1, 4>([d]))?;
     let checksum = w.hasher.digest128();
     w.inner.write_all(&checksum.to_le_bytes())?;
     w.inner.flush()
+}
+
+fn read_floats<const N: usize, const B: usize>(bytes: &[u8; B]) -> [f32; N] {
+    let mut values = [0.0; N];
+    for (v, chunk) in values.iter_mut().zip(bytes.chunks_exact(4)) {
+        *v = f32::from_le_bytes([chunk[0], chunk[1], chunk[2], chunk[3]]);
+    }
+    values
+}
+
+fn read_words<const N: usize, const B: usize>(bytes: &[u8; B]) -> [u32; N] {
+    read_floats::<N, B>(bytes).map(f32::to_bits)
 }
 
 /// The entry and OBJ hash in the `len` bytes of `input`, or `None` for anything but a whole,
@@ -217,16 +242,23 @@ fn decode(input: impl Read, len: u64) -> Option<(Entry, u128)> {
     let mtls = (0..r.u64()?)
         .map(|_| Some(MtlSource { path: PathBuf::from(OsString::from_vec(r.bytes()?)), hash: r.u128()? }))
         .collect::<Option<Vec<_>>>()?;
-    let meshes = (0..r.u64()?)
-        .map(|_| {
-            let material_id = Some(r.u32()?).filter(|&m| m != u32::MAX);
-            let (positions, normals, texcoords) = (r.words(f32::from_le_bytes)?, r.words(f32::from_le_bytes)?, r.words(f32::from_le_bytes)?);
-            Some(ObjMesh { positions, normals, texcoords, indices: r.words(u32::from_le_bytes)?, material_id })
-        })
-        .collect::<Option<Vec<_>>>()?;
+    let positions = r.records(|b: &[u8; 12]| Vec3A::from_array(read_floats(b)))?;
+    let normals = r.optional(|b: &[u8; 12]| Vec3A::from_array(read_floats(b)))?;
+    let uvs = r.optional(|b: &[u8; 8]| Vec2::from_array(read_floats(b)))?;
+    let triangles = r.records(|b: &[u8; 12]| read_words::<3, 12>(b))?;
+    let triangle_material = r.records(|b: &[u8; 4]| read_words::<1, 4>(b)[0])?;
+    let duplicates = r.records(|b: &[u8; 4]| read_words::<1, 4>(b)[0])?;
+    let geometry = Geometry {
+        positions: Arc::new(positions),
+        normals: normals.map(Arc::new),
+        uvs,
+        triangles: Arc::new(triangles),
+        triangle_material,
+        duplicates,
+    };
     let mut checksum = [0; 16];
-    (r.left == 0 && r.inner.read_exact(&mut checksum).is_ok() && r.hasher.digest128() == u128::from_le_bytes(checksum))
-        .then_some((Entry { meshes, mtls }, obj_hash))
+    (r.left == 0 && r.inner.read_exact(&mut checksum).is_ok() && r.hasher.digest128() == u128::from_le_bytes(checksum) && geometry.is_consistent())
+        .then_some((Entry { geometry, mtls }, obj_hash))
 }
 
 /// Reads an entry's body front to back, hashing it; every read fails (`None`) past its end.
@@ -277,22 +309,32 @@ impl<R: Read> Reader<R> {
         self.take(n)
     }
 
-    /// A count, then that many 4-byte values, read a piece at a time.
-    fn words<T>(&mut self, from: fn([u8; 4]) -> T) -> Option<Vec<T>> {
+    /// A count, then that many `B`-byte records, read a piece at a time.
+    fn records<T, const B: usize>(&mut self, from: fn(&[u8; B]) -> T) -> Option<Vec<T>> {
         let n = self.u64()?;
-        if n.checked_mul(4)? > self.left {
+        if n.checked_mul(B as u64)? > self.left {
             return None;
         }
         let mut values = Vec::with_capacity(n as usize);
-        let mut piece = vec![0; PIECE];
-        let mut bytes_left = 4 * n as usize;
+        let mut piece = vec![0; PIECE / B * B];
+        let mut bytes_left = B * n as usize;
         while bytes_left > 0 {
-            let piece = &mut piece[..bytes_left.min(PIECE)];
+            let piece = &mut piece[..bytes_left.min(PIECE / B * B)];
             self.fill(piece)?;
-            values.extend(piece.chunks_exact(4).map(|c| from([c[0], c[1], c[2], c[3]])));
+            let (records, _) = piece.as_chunks::<B>();
+            values.extend(records.iter().map(from));
             bytes_left -= piece.len();
         }
         Some(values)
+    }
+
+    /// `Writer::optional`'s records.
+    fn optional<T, const B: usize>(&mut self, from: fn(&[u8; B]) -> T) -> Option<Option<Vec<T>>> {
+        match self.array::<1>()? {
+            [0] => Some(None),
+            [1] => self.records(from).map(Some),
+            _ => None,
+        }
     }
 }
 
@@ -301,24 +343,23 @@ mod tests {
     use super::*;
 
     fn entry() -> Entry {
+        let positions = vec![Vec3A::new(0.0, -0.0, 1.5), Vec3A::new(f32::MIN_POSITIVE, 3.0, 4.0), Vec3A::ONE, Vec3A::NEG_ONE];
         Entry {
-            meshes: vec![
-                ObjMesh {
-                    positions: vec![0.0, -0.0, 1.5, f32::MIN_POSITIVE, 3.0, 4.0],
-                    normals: vec![],
-                    texcoords: vec![0.25, 0.5, 0.75, 1.0],
-                    indices: vec![0, 1, 0],
-                    material_id: Some(2),
-                },
-                ObjMesh { positions: vec![1.0; 9], normals: [0.0, 0.0, 1.0].repeat(3), texcoords: vec![], indices: vec![0, 1, 2], material_id: None },
-            ],
+            geometry: Geometry {
+                normals: Some(Arc::new(vec![Vec3A::Z; positions.len()])),
+                uvs: Some(vec![Vec2::new(0.25, 0.5), Vec2::new(0.75, 1.0), Vec2::ZERO, Vec2::ONE]),
+                positions: Arc::new(positions),
+                triangles: Arc::new(vec![[0, 1, 2], [2, 1, 0], [1, 2, 3]]),
+                triangle_material: vec![2, 0, u32::MAX - 1],
+                duplicates: vec![1],
+            },
             mtls: vec![MtlSource { path: PathBuf::from("a/b c.mtl"), hash: 7 }, MtlSource { path: PathBuf::from("d.mtl"), hash: u128::MAX }],
         }
     }
 
     fn encoded(obj_hash: u128, entry: &Entry) -> Vec<u8> {
         let mut bytes = Vec::new();
-        encode(&mut bytes, obj_hash, entry).unwrap();
+        encode(&mut bytes, obj_hash, &entry.geometry, &entry.mtls).unwrap();
         bytes
     }
 
@@ -327,7 +368,9 @@ mod tests {
     }
 
     fn bits(entry: &Entry) -> Vec<u32> {
-        entry.meshes.iter().flat_map(|m| m.positions.iter().chain(&m.normals).chain(&m.texcoords).map(|v| v.to_bits())).collect()
+        let g = &entry.geometry;
+        let vectors = g.positions.iter().chain(g.normals.iter().flat_map(|n| n.iter()));
+        vectors.flat_map(|v| v.to_array()).chain(g.uvs.iter().flatten().flat_map(|t| t.to_array())).map(f32::to_bits).collect()
     }
 
     #[test]
@@ -359,20 +402,42 @@ mod tests {
     }
 
     #[test]
+    fn an_entry_whose_geometry_does_not_hold_together_is_a_miss() {
+        let broken: [fn(&mut Geometry); 7] = [
+            |g| Arc::make_mut(&mut g.triangles)[2][1] = 4,
+            |g| {
+                g.triangle_material.pop();
+            },
+            |g| g.duplicates = vec![3],
+            |g| g.duplicates = vec![2, 1],
+            |g| g.duplicates = vec![1, 1],
+            |g| g.uvs = Some(vec![Vec2::ZERO]),
+            |g| g.normals = Some(Arc::new(vec![Vec3A::Z])),
+        ];
+        assert!(decoded(&encoded(42, &entry())).is_some());
+        for (i, breaking) in broken.iter().enumerate() {
+            let mut e = entry();
+            breaking(&mut e.geometry);
+            assert!(decoded(&encoded(42, &e)).is_none(), "breakage {i} decoded");
+        }
+    }
+
+    #[test]
     fn get_requires_the_recorded_obj_hash_and_path() {
         let dir = std::env::temp_dir().join(format!("fastpt-cache-test-{}", std::process::id()));
         let cache = SceneCache { dir: dir.clone(), min_bytes: 0 };
         let obj = Path::new("scenes/x.obj");
         assert_eq!(cache.get(obj, || Some(42)), None, "an empty cache");
-        cache.put(obj, 42, &entry()).unwrap();
+        let put = |hash, e: &Entry| cache.put(obj, hash, &e.geometry, &e.mtls).unwrap();
+        put(42, &entry());
         assert_eq!(cache.get(obj, || Some(42)), Some(entry()));
         assert_eq!(cache.get(obj, || Some(43)), None, "the OBJ changed");
         assert_eq!(cache.get(obj, || None), None, "the OBJ unreadable");
         assert_eq!(cache.get(Path::new("scenes/y.obj"), || Some(42)), None, "another OBJ path");
         // Putting again replaces the entry in place: one file per OBJ path, no temporaries left.
         let mut changed = entry();
-        changed.meshes.pop();
-        cache.put(obj, 43, &changed).unwrap();
+        changed.geometry.duplicates.clear();
+        put(43, &changed);
         assert_eq!(cache.get(obj, || Some(43)), Some(changed));
         assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
         std::fs::remove_dir_all(&dir).unwrap();

@@ -1,6 +1,6 @@
 //! OBJ + MTL (+ sidecar `.toml`) to a validated `SceneDesc`. Every error names its file.
 
-use super::cache::{self, CacheUse, Entry, MtlSource, ObjMesh, SceneCache};
+use super::cache::{self, CacheUse, Entry, MtlSource, SceneCache};
 use super::file::SceneFile;
 use super::mtl;
 use crate::error::Error;
@@ -18,18 +18,96 @@ pub struct MaterialDesc {
     pub diffuse_texture: Option<Arc<ImageTexture>>,
 }
 
+/// A scene's vertices and triangles as loaded. The arrays the compiled scene keeps as they are
+/// are shared with it rather than copied (at 1.3M triangles a copy touched 36 MB of fresh
+/// memory, about 40 ms on a VM whose page faults take 4 µs each).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Geometry {
+    pub positions: Arc<Vec<Vec3A>>,
+    /// Per-vertex shading normals, only when the OBJ has `vn` (zero where a mesh lacks them).
+    pub normals: Option<Arc<Vec<Vec3A>>>,
+    /// Per-vertex texture coordinates, only when a material has a texture.
+    pub uvs: Option<Vec<Vec2>>,
+    pub triangles: Arc<Vec<[u32; 3]>>,
+    /// Material index per triangle; the material count means the default material.
+    pub triangle_material: Vec<u32>,
+    /// The triangles (increasing indices into `triangles`) that repeat an earlier one's
+    /// corners (`scene::duplicates`), which the scene leaves out. Found when the OBJ is
+    /// parsed, and kept in its scene-cache entry: at 1.3M triangles the search took 0.1 s.
+    pub duplicates: Vec<u32>,
+}
+
+impl Geometry {
+    /// The tobj meshes' arrays, concatenated.
+    fn from_meshes(meshes: &[ObjMesh], default_material: u32, with_uvs: bool) -> Geometry {
+        let any_normals = meshes.iter().any(|m| !m.normals.is_empty());
+        let (mut positions, mut normals, mut uvs) = (Vec::new(), any_normals.then(Vec::new), with_uvs.then(Vec::new));
+        let (mut triangles, mut triangle_material) = (Vec::new(), Vec::new());
+        for mesh in meshes {
+            let base = positions.len() as u32;
+            let count = mesh.positions.len() / 3;
+            positions.extend(mesh.positions.chunks_exact(3).map(|p| Vec3A::new(p[0], p[1], p[2])));
+            if let Some(normals) = &mut normals {
+                if mesh.normals.len() == mesh.positions.len() {
+                    normals.extend(mesh.normals.chunks_exact(3).map(|n| Vec3A::new(n[0], n[1], n[2])));
+                } else {
+                    normals.extend(std::iter::repeat_n(Vec3A::ZERO, count));
+                }
+            }
+            if let Some(uvs) = &mut uvs {
+                if mesh.texcoords.len() == 2 * count {
+                    uvs.extend(mesh.texcoords.chunks_exact(2).map(|t| Vec2::new(t[0], t[1])));
+                } else {
+                    uvs.extend(std::iter::repeat_n(Vec2::ZERO, count));
+                }
+            }
+            let material = mesh.material_id.unwrap_or(default_material);
+            for tri in mesh.indices.chunks_exact(3) {
+                triangles.push([base + tri[0], base + tri[1], base + tri[2]]);
+                triangle_material.push(material);
+            }
+        }
+        let mut geometry = Geometry {
+            positions: Arc::new(positions),
+            normals: normals.map(Arc::new),
+            uvs,
+            triangles: Arc::new(triangles),
+            triangle_material,
+            duplicates: Vec::new(),
+        };
+        geometry.duplicates = super::duplicates(&geometry);
+        geometry
+    }
+
+    /// Whether every array has its length, every corner a vertex and the duplicates are
+    /// increasing triangle indices: what a scene-cache entry must hold (its checksum only
+    /// says that it was written whole).
+    pub fn is_consistent(&self) -> bool {
+        let (vertices, triangles) = (self.positions.len(), self.triangles.len());
+        self.normals.as_ref().is_none_or(|n| n.len() == vertices)
+            && self.uvs.as_ref().is_none_or(|t| t.len() == vertices)
+            && self.triangle_material.len() == triangles
+            && self.triangles.iter().all(|t| t.iter().all(|&v| (v as usize) < vertices))
+            && self.duplicates.windows(2).all(|d| d[0] < d[1])
+            && self.duplicates.last().is_none_or(|&d| (d as usize) < triangles)
+    }
+}
+
+/// One mesh as the OBJ parse gives it: tobj's arrays (single-indexed, triangulated) and
+/// material index into the MTLs' materials in the order read.
+struct ObjMesh {
+    positions: Vec<f32>,
+    normals: Vec<f32>,
+    texcoords: Vec<f32>,
+    indices: Vec<u32>,
+    material_id: Option<u32>,
+}
+
 /// The scene as loaded: plain data, validated, before compilation.
 #[derive(Debug, Clone)]
 pub struct SceneDesc {
     pub obj_path: PathBuf,
-    pub positions: Vec<Vec3A>,
-    /// Per-vertex shading normals, only when the OBJ has `vn` (zero where a mesh lacks them).
-    pub normals: Option<Vec<Vec3A>>,
-    /// Per-vertex texture coordinates, only when a material has a texture.
-    pub uvs: Option<Vec<Vec2>>,
-    pub triangles: Vec<[u32; 3]>,
-    /// Material index per triangle; `materials.len()` means the default material.
-    pub triangle_material: Vec<u32>,
+    pub geometry: Geometry,
     pub materials: Vec<MaterialDesc>,
     pub file: SceneFile,
     /// Where `file` came from; `None` when there was no scene file.
@@ -69,9 +147,8 @@ fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>, cache:
     // A hit hashes the OBJ as it reads it, never holding its text: the text is three times the
     // entry, and its freed pages would stay in the heap.
     let hit = cache.and_then(|c| cached(c, obj_path));
-    let from_cache = hit.is_some();
-    let (meshes, materials, mtls, put) = match hit {
-        Some((entry, materials)) => (entry.meshes, Ok(materials), entry.mtls, None),
+    let (parsed, materials, mtls, put) = match hit {
+        Some((entry, materials)) => (Err(entry.geometry), Ok(materials), entry.mtls, None),
         None => {
             let text = super::read_text(obj_path).map_err(|e| Error::at(obj_path, format!("cannot read OBJ: {e}")))?;
             // The check and tobj's parse each read the whole text, so they run side by side
@@ -81,7 +158,7 @@ fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>, cache:
             checked?;
             let (meshes, materials, mtls) = loaded?;
             // The hash of the text parsed, in case the file changed since the cache looked.
-            (meshes, materials, mtls, cache.map(|c| (c, cache::content_hash(text.as_bytes()))))
+            (Ok(meshes), materials, mtls, cache.map(|c| (c, cache::content_hash(text.as_bytes()))))
         }
     };
     let materials = materials.map_err(|e| Error::at(obj_path, format!("bad material library: {e}")))?;
@@ -101,58 +178,23 @@ fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>, cache:
             Ok(MaterialDesc { mtl: m, diffuse_texture })
         })
         .collect::<Result<Vec<_>, Error>>()?;
-
-    let any_normals = meshes.iter().any(|m| !m.normals.is_empty());
-    let any_texture = materials.iter().any(|m| m.diffuse_texture.is_some());
-    let mut desc = SceneDesc {
-        obj_path: obj_path.to_path_buf(),
-        positions: Vec::new(),
-        normals: any_normals.then(Vec::new),
-        uvs: any_texture.then(Vec::new),
-        triangles: Vec::new(),
-        triangle_material: Vec::new(),
-        materials,
-        file,
-        file_path,
-        sources,
+    let from_cache = parsed.is_err();
+    let geometry = match parsed {
+        Ok(meshes) => Geometry::from_meshes(&meshes, materials.len() as u32, materials.iter().any(|m| m.diffuse_texture.is_some())),
+        Err(cached) => cached,
     };
-    let default_material = desc.materials.len() as u32;
-    for mesh in &meshes {
-        let base = desc.positions.len() as u32;
-        let count = mesh.positions.len() / 3;
-        desc.positions.extend(mesh.positions.chunks_exact(3).map(|p| Vec3A::new(p[0], p[1], p[2])));
-        if let Some(normals) = &mut desc.normals {
-            if mesh.normals.len() == mesh.positions.len() {
-                normals.extend(mesh.normals.chunks_exact(3).map(|n| Vec3A::new(n[0], n[1], n[2])));
-            } else {
-                normals.extend(std::iter::repeat_n(Vec3A::ZERO, count));
-            }
-        }
-        if let Some(uvs) = &mut desc.uvs {
-            if mesh.texcoords.len() == 2 * count {
-                uvs.extend(mesh.texcoords.chunks_exact(2).map(|t| Vec2::new(t[0], t[1])));
-            } else {
-                uvs.extend(std::iter::repeat_n(Vec2::ZERO, count));
-            }
-        }
-        let material = mesh.material_id.unwrap_or(default_material);
-        for tri in mesh.indices.chunks_exact(3) {
-            desc.triangles.push([base + tri[0], base + tri[1], base + tri[2]]);
-            desc.triangle_material.push(material);
-        }
-    }
-    if desc.triangles.is_empty() {
+    if geometry.triangles.is_empty() {
         return Err(Error::at(obj_path, "no faces to render"));
     }
     let cache_use = match put {
-        Some((cache, hash)) => match cache.put(obj_path, hash, &Entry { meshes, mtls }) {
+        Some((cache, hash)) => match cache.put(obj_path, hash, &geometry, &mtls) {
             Ok(()) => CacheUse::Written,
             Err(e) => CacheUse::WriteFailed(e),
         },
         None if from_cache => CacheUse::Hit,
         None => CacheUse::Unused,
     };
-    Ok((desc, cache_use))
+    Ok((SceneDesc { obj_path: obj_path.to_path_buf(), geometry, materials, file, file_path, sources }, cache_use))
 }
 
 /// The valid cache entry of the OBJ at `obj_path` for its current contents, and its MTLs'
@@ -168,7 +210,10 @@ fn cached(cache: &SceneCache, obj_path: &Path) -> Option<(Entry, Vec<tobj::Mater
         // As tobj merges libraries: each one's materials after the earlier ones'.
         materials.extend(mtl::parse(&mtl.path, &text).ok()?);
     }
-    Some((entry, materials))
+    // The default material's index is the material count.
+    let g = &entry.geometry;
+    (g.triangle_material.iter().all(|&m| m as usize <= materials.len()) && g.uvs.is_some() == materials.iter().any(|m| m.diffuse_texture.is_some()))
+        .then_some((entry, materials))
 }
 
 /// The meshes, the material libraries' results and the libraries read, in order.

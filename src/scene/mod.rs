@@ -8,7 +8,7 @@ mod mtl;
 
 pub use cache::{CacheUse, SceneCache};
 pub use file::{default_cone_delta, CameraFile, DirLight, PointLight, RenderFile, SceneFile, SpotLight};
-pub use load::{load, load_cached, MaterialDesc, SceneDesc};
+pub use load::{load, load_cached, Geometry, MaterialDesc, SceneDesc};
 
 /// Fails unless `path` is a regular file (or a link to one): a device such as `/dev/zero` or
 /// a pipe has no end, and reading it whole would never finish.
@@ -43,12 +43,12 @@ pub const FAR_LIMIT: f32 = 1000.0;
 const PREFETCH_TRIANGLES: usize = 1 << 15;
 
 pub struct Scene {
-    pub positions: Arc<[Vec3A]>,
-    pub triangles: Arc<[[u32; 3]]>,
+    pub positions: Arc<Vec<Vec3A>>,
+    pub triangles: Arc<Vec<[u32; 3]>>,
     /// Unit geometric normal per triangle, from its winding: precomputed because every hit
     /// needs one.
     face_normals: Vec<Vec3A>,
-    normals: Option<Vec<Vec3A>>,
+    normals: Option<Arc<Vec<Vec3A>>>,
     uvs: Option<Vec<Vec2>>,
     triangle_material: Vec<u32>,
     pub materials: Vec<Material>,
@@ -104,46 +104,47 @@ pub struct ExtraLights {
     pub environment: Option<Vec3A>,
 }
 
-/// Whether each triangle of `desc` repeats the corners of an earlier one with positive area:
-/// by position, not index, since exporters repeat vertices; -0.0 and 0.0 are one corner.
-/// Sorting (hash, index) records finds them in parallel, where a hash set of the corner sets
-/// took 0.4 s of a 1.3M-triangle load.
-fn duplicates(desc: &SceneDesc) -> Vec<bool> {
+/// The triangles of `g` (increasing indices) that repeat the corners of an earlier one with
+/// positive area: by position, not index, since exporters repeat vertices; -0.0 and 0.0 are
+/// one corner. Sorting (hash, index) records finds them in parallel, where a hash set of the
+/// corner sets took 0.4 s of a 1.3M-triangle load.
+fn duplicates(g: &Geometry) -> Vec<u32> {
     // Sorting 16-byte (hash, index) records, not the 40-byte corner sets themselves: on the
     // 1.3M-triangle sphere that sort was the largest item of a load from the scene cache.
     // Every triangle's, so that rayon writes the list in place (filtering out the zero-area
     // ones first made it collect pieces and join them).
-    let mut records: Vec<(u64, u32)> = (0..desc.triangles.len() as u32).into_par_iter().map(|i| (corner_hash(&corner_set(desc, i)), i)).collect();
+    let mut records: Vec<(u64, u32)> = (0..g.triangles.len() as u32).into_par_iter().map(|i| (corner_hash(&corner_set(g, i)), i)).collect();
     records.par_sort_unstable();
-    duplicates_among(desc, &records)
+    duplicates_among(g, &records)
 }
 
 /// `duplicates` from `records`, the (hash of `corner_set(i)`, i) of every triangle i, sorted:
 /// a triangle is a duplicate if an earlier one has its corner set (the same hash, then the
 /// same corners, so that a collision is no duplicate) and its area is positive. Equal corner
 /// sets have equal areas, so the area is asked only of the (few) repeats.
-fn duplicates_among(desc: &SceneDesc, records: &[(u64, u32)]) -> Vec<bool> {
-    let mut duplicate = vec![false; desc.triangles.len()];
+fn duplicates_among(g: &Geometry, records: &[(u64, u32)]) -> Vec<u32> {
+    let mut duplicates = Vec::new();
     for run in records.chunk_by(|a, b| a.0 == b.0).filter(|run| run.len() > 1) {
         // Sorted, not each compared with every earlier one: n log n for any run, even one of
         // crafted hash collisions.
         // Equal corner sets end up adjacent, the earliest triangle first.
-        let mut sets: Vec<([[u32; 3]; 3], u32)> = run.iter().map(|&(_, i)| (corner_set(desc, i), i)).collect();
+        let mut sets: Vec<([[u32; 3]; 3], u32)> = run.iter().map(|&(_, i)| (corner_set(g, i), i)).collect();
         sets.sort_unstable();
         for pair in sets.windows(2) {
-            if pair[0].0 == pair[1].0 && with_area(desc, &desc.triangles[pair[1].1 as usize]).is_some() {
-                duplicate[pair[1].1 as usize] = true;
+            if pair[0].0 == pair[1].0 && with_area(&g.positions, &g.triangles[pair[1].1 as usize]).is_some() {
+                duplicates.push(pair[1].1);
             }
         }
     }
-    duplicate
+    duplicates.sort_unstable();
+    duplicates
 }
 
 /// Triangle `i`'s corner positions as bits (−0 as +0), in order, so that equal sets compare
 /// equal whatever the winding or the vertices' indices.
 #[inline]
-fn corner_set(desc: &SceneDesc, i: u32) -> [[u32; 3]; 3] {
-    let mut corners = desc.triangles[i as usize].map(|v| (desc.positions[v as usize] + Vec3A::ZERO).to_array().map(f32::to_bits));
+fn corner_set(g: &Geometry, i: u32) -> [[u32; 3]; 3] {
+    let mut corners = g.triangles[i as usize].map(|v| (g.positions[v as usize] + Vec3A::ZERO).to_array().map(f32::to_bits));
     corners.sort_unstable();
     corners
 }
@@ -160,8 +161,8 @@ fn corner_hash(corners: &[[u32; 3]; 3]) -> u64 {
 /// Triangle `tri`'s corners, their cross product and its area, if the area is positive and
 /// finite: the triangles a scene keeps (`Scene::skipped_triangles`).
 #[inline]
-fn with_area(desc: &SceneDesc, tri: &[u32; 3]) -> Option<([Vec3A; 3], Vec3A, f32)> {
-    let p = tri.map(|i| desc.positions[i as usize]);
+fn with_area(positions: &[Vec3A], tri: &[u32; 3]) -> Option<([Vec3A; 3], Vec3A, f32)> {
+    let p = tri.map(|i| positions[i as usize]);
     let cross = (p[1] - p[0]).cross(p[2] - p[0]);
     let area = 0.5 * cross.length();
     (area > 0.0 && area.is_finite()).then_some((p, cross, area))
@@ -172,37 +173,53 @@ impl Scene {
         let mut materials: Vec<Material> = desc.materials.iter().map(Material::from_desc).collect();
         materials.push(Material::default());
 
-        let mut triangles = Vec::with_capacity(desc.triangles.len());
-        let mut face_normals = Vec::with_capacity(desc.triangles.len());
-        let mut triangle_material = Vec::with_capacity(desc.triangles.len());
+        let g = &desc.geometry;
+        let mut duplicate = vec![false; g.triangles.len()];
+        for &d in &g.duplicates {
+            duplicate[d as usize] = true;
+        }
+        // Each triangle's unit face normal, or zero (which a unit vector never is) when it is
+        // left out; in parallel, as the pages of these arrays take most of the time.
+        let mut face_normals: Vec<Vec3A> = (g.triangles.par_iter().zip(&duplicate))
+            .map(|(tri, &duplicate)| match with_area(&g.positions, tri) {
+                Some((_, cross, _)) if !duplicate => cross.normalize(),
+                _ => Vec3A::ZERO,
+            })
+            .collect();
+        let kept = |i: usize| face_normals[i] != Vec3A::ZERO;
+        let kept_count = (0..g.triangles.len()).into_par_iter().filter(|&i| kept(i)).count();
+        let duplicate_triangles = g.duplicates.len();
+        let skipped_triangles = g.triangles.len() - kept_count - duplicate_triangles;
+        let (lo, hi) = (0..g.triangles.len())
+            .into_par_iter()
+            .filter(|&i| kept(i))
+            .flat_map_iter(|i| g.triangles[i].map(|v| g.positions[v as usize]))
+            .fold(|| (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY)), |(lo, hi), p| (lo.min(p), hi.max(p)))
+            .reduce(|| (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY)), |a, b| (a.0.min(b.0), a.1.max(b.1)));
+        // The emitting triangles, numbered as the kept ones are.
         let mut lights = Vec::new();
-        let (mut lo, mut hi) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
-        let duplicate = duplicates(desc);
-        let mut duplicate_triangles = 0;
-        for ((i, tri), &material) in desc.triangles.iter().enumerate().zip(&desc.triangle_material) {
-            let Some((p, cross, area)) = with_area(desc, tri) else {
-                continue;
-            };
-            if duplicate[i] {
-                duplicate_triangles += 1;
+        let mut tri = 0;
+        for (i, (&material, face)) in g.triangle_material.iter().zip(&face_normals).enumerate() {
+            if *face == Vec3A::ZERO {
                 continue;
             }
             if let Some(radiance) = materials[material as usize].emission {
-                let tri = triangles.len() as u32;
+                let (p, cross, area) = with_area(&g.positions, &g.triangles[i]).expect("a kept triangle has an area");
                 lights.push(Light::Triangle { tri, p, n: cross.normalize(), area, radiance });
             }
-            for v in p {
-                lo = lo.min(v);
-                hi = hi.max(v);
-            }
-            triangles.push(*tri);
-            face_normals.push(cross.normalize());
-            triangle_material.push(material);
+            tri += 1;
         }
-        let skipped_triangles = desc.triangles.len() - triangles.len() - duplicate_triangles;
-        if triangles.is_empty() {
-            (lo, hi) = (Vec3A::ZERO, Vec3A::ZERO);
-        }
+        // Only a scene that leaves triangles out gets arrays of its own; the rest share the
+        // loaded ones.
+        let (triangles, triangle_material) = if kept_count == g.triangles.len() {
+            (g.triangles.clone(), g.triangle_material.clone())
+        } else {
+            let kept_triangles = g.triangles.iter().zip(&face_normals).filter(|(_, n)| **n != Vec3A::ZERO).map(|(t, _)| *t).collect();
+            let kept_materials = g.triangle_material.iter().zip(&face_normals).filter(|(_, n)| **n != Vec3A::ZERO).map(|(m, _)| *m).collect();
+            face_normals.retain(|n| *n != Vec3A::ZERO);
+            (Arc::new(kept_triangles), kept_materials)
+        };
+        let (lo, hi) = if triangles.is_empty() { (Vec3A::ZERO, Vec3A::ZERO) } else { (lo, hi) };
         let radius = 0.5 * (hi - lo).length();
         lights.extend(extra.point_lights.iter().map(|l| Light::Point { position: l.position.into(), intensity: l.intensity.into() }));
         lights.extend(extra.spot_lights.iter().map(|l| Light::Spot {
@@ -222,12 +239,12 @@ impl Scene {
         }
         let any_uv = materials.iter().any(Material::uses_uv);
         Scene {
-            positions: desc.positions.as_slice().into(),
+            positions: g.positions.clone(),
             lights: LightCollection::new(lights, triangles.len(), select, radius),
-            triangles: triangles.into(),
+            triangles,
             face_normals,
-            normals: desc.normals.clone(),
-            uvs: if any_uv { desc.uvs.clone() } else { None },
+            normals: g.normals.clone(),
+            uvs: if any_uv { g.uvs.clone() } else { None },
             triangle_material,
             materials,
             bounds: (lo, hi),
@@ -368,23 +385,19 @@ mod tests {
         let positions = vec![Vec3A::ZERO, Vec3A::X, Vec3A::Y, Vec3A::new(-0.0, 0.0, 0.0), Vec3A::Z, Vec3A::new(2.0, 0.0, 0.0)];
         // A; A in another order; B; A through -0.0; a collinear C twice.
         let triangles = vec![[0, 1, 2], [2, 0, 1], [0, 1, 4], [3, 1, 2], [0, 1, 5], [5, 1, 0]];
-        let desc = SceneDesc {
-            obj_path: std::path::PathBuf::new(),
-            positions,
+        let g = Geometry {
+            positions: Arc::new(positions),
             normals: None,
             uvs: None,
             triangle_material: vec![0; triangles.len()],
-            triangles,
-            materials: Vec::new(),
-            file: Default::default(),
-            file_path: None,
-            sources: Vec::new(),
+            triangles: Arc::new(triangles),
+            duplicates: Vec::new(),
         };
-        assert_eq!(duplicates(&desc), [false, true, false, true, false, false]);
+        assert_eq!(duplicates(&g), [1, 3]);
         // Every hash colliding: only equal corner sets make duplicates.
-        let mut records: Vec<(u64, u32)> = (0..desc.triangles.len() as u32).map(|i| (7, i)).collect();
+        let mut records: Vec<(u64, u32)> = (0..g.triangles.len() as u32).map(|i| (7, i)).collect();
         records.sort_unstable();
-        assert_eq!(duplicates_among(&desc, &records), [false, true, false, true, false, false]);
+        assert_eq!(duplicates_among(&g, &records), [1, 3]);
     }
 
     #[test]
