@@ -353,14 +353,17 @@ pub struct Accumulator {
 
 impl Accumulator {
     pub fn new(width: u32, height: u32) -> Accumulator {
-        Accumulator { width, height, pixels: vec![PixelSums::default(); width as usize * height as usize], features: None, weights: None }
+        use rayon::prelude::*;
+        // Filled in parallel: the first touch of its pages is most of the cost, about 4 µs a
+        // page on the VMs measured (45 ms at 512² on one thread).
+        let pixels = (0..width as usize * height as usize).into_par_iter().map(|_| PixelSums::default()).collect();
+        Accumulator { width, height, pixels, features: None, weights: None }
     }
 
     /// The film with its exact sums scaled by 2^−`exponent` (`sum_exponent`).
     pub fn with_exponent(mut self, exponent: i32) -> Accumulator {
-        for p in &mut self.pixels {
-            p.samples.exponent = exponent;
-        }
+        use rayon::prelude::*;
+        self.pixels.par_iter_mut().for_each(|p| p.samples.exponent = exponent);
         self
     }
 
@@ -378,24 +381,30 @@ impl Accumulator {
     /// spent (a render stopped early) is normalized by them.
     pub fn film(&self) -> Film {
         use rayon::prelude::*;
-        // In parallel: converting the exact sums takes about 0.2 µs a pixel (0.06 s at 512²,
-        // in every render's tail).
-        let moments: Vec<Moments> = self.pixels.par_iter().map(|p| p.samples.moments()).collect();
-        let variance = pooled_variance(self.width, self.height, &moments);
-        let (mean, variance_of_mean) = match &self.weights {
-            None => (
-                moments.iter().map(|m| m.mean().as_vec3().into()).collect(),
-                moments.iter().zip(&variance).map(|(m, v)| *v / m.count.max(1) as f64).collect(),
-            ),
-            Some(weights) => weights
-                .iter()
-                .zip(&variance)
-                .map(|(w, v)| {
-                    let weight = if w.weight > 0.0 { w.weight } else { 1.0 };
-                    (Vec3A::from((w.sum / weight).as_vec3()), *v * (w.weight_sq / (weight * weight)))
-                })
-                .unzip(),
+        // In parallel, and without an array of every pixel's moments: converting the exact sums
+        // takes about 0.2 µs a pixel, and each fresh page of the arrays about 4 µs.
+        let (mean, own): (Vec<Vec3A>, Vec<DVec3>) = self
+            .pixels
+            .par_iter()
+            .map(|p| {
+                let m = p.samples.moments();
+                (Vec3A::from(m.mean().as_vec3()), m.variance())
+            })
+            .unzip();
+        let mut variance = pooled(self.width, self.height, &own);
+        drop(own);
+        let mean = match &self.weights {
+            None => {
+                variance.par_iter_mut().zip(&self.pixels).for_each(|(v, p)| *v /= p.count().max(1) as f64);
+                mean
+            }
+            Some(weights) => {
+                let weight = |w: &PassWeights| if w.weight > 0.0 { w.weight } else { 1.0 };
+                variance.par_iter_mut().zip(weights).for_each(|(v, w)| *v *= w.weight_sq / (weight(w) * weight(w)));
+                weights.par_iter().map(|w| Vec3A::from((w.sum / weight(w)).as_vec3())).collect()
+            }
         };
+        let variance_of_mean = variance;
         Film {
             width: self.width,
             height: self.height,
