@@ -567,6 +567,7 @@ fn run(options: &Options) -> Result<(), Error> {
         film::check_writable(output)?;
     }
     let (mut job, backend, setup) = load_job(options)?;
+    crate::heap::keep_freed_memory();
     let plan = crate::shard::plan(options, &mut job)?;
     let pixels = job.camera.width as u64 * job.camera.height as u64;
     let bar = progress::Bar::new(&job.settings, pixels, !options.quiet && std::io::stderr().is_terminal());

@@ -13,6 +13,7 @@ pub mod denoise;
 pub mod error;
 pub mod film;
 pub mod geometry;
+mod heap;
 pub mod integrator;
 pub mod light;
 pub mod material;
