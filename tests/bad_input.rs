@@ -75,7 +75,8 @@ fn a_face_of_a_hundred_thousand_vertices_is_triangulated() {
         obj += &format!(" {i}");
     }
     let scene = write_scene(&dir, &obj, None);
-    let run = fastpt(&[&["bench", scene.to_str().unwrap(), "--rays", "64", "--rounds", "1", "-q"], &SMALL[..]].concat());
+    // Over 4 MiB: without `none` each run would add a scene-cache entry for its temporary path.
+    let run = fastpt(&[&["bench", scene.to_str().unwrap(), "--rays", "64", "--rounds", "1", "-q", "--scene-cache", "none"], &SMALL[..]].concat());
     let out = String::from_utf8_lossy(&run.stdout);
     assert_eq!(run.status.code(), Some(0), "{}", stderr(&run));
     assert!(out.contains(": 99998 triangles,"), "{out}");

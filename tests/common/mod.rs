@@ -44,8 +44,16 @@ pub fn image_mean(film: &Film) -> [(f64, f64); 3] {
 }
 
 /// Runs the binary; without a backtrace, so a panic shows as its one "panicked" line.
+/// Runs the binary with `args`. Its default scene cache is under the target directory, not the
+/// user's: a test's large OBJ, in a fresh temporary folder each run, left an entry in
+/// `~/.cache/fastpt` every time.
 pub fn fastpt(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_fastpt")).args(args).env("RUST_BACKTRACE", "0").output().expect("the binary runs")
+    Command::new(env!("CARGO_BIN_EXE_fastpt"))
+        .args(args)
+        .env("RUST_BACKTRACE", "0")
+        .env("XDG_CACHE_HOME", env!("CARGO_TARGET_TMPDIR"))
+        .output()
+        .expect("the binary runs")
 }
 
 pub fn stderr(out: &Output) -> String {
