@@ -211,7 +211,12 @@ pub fn render_observed(
         stats.rays += pass_rays;
         stats.non_finite += non_finite.into_inner();
         stats.passes += 1;
-        let (spp_min, spp_max) = film.pixels.iter().fold((u32::MAX, 0), |(lo, hi), p| (lo.min(p.count()), hi.max(p.count())));
+        // In parallel: a strided read of the whole film, 57 MB at 512², after every pass.
+        let (spp_min, spp_max) = film
+            .pixels
+            .par_iter()
+            .fold(|| (u32::MAX, 0), |(lo, hi), p| (lo.min(p.count()), hi.max(p.count())))
+            .reduce(|| (u32::MAX, 0), |a, b| (a.0.min(b.0), a.1.max(b.1)));
         let report = PassReport {
             pass: stats.passes,
             elapsed: start.elapsed().as_secs_f64(),
