@@ -103,6 +103,12 @@ struct ObjMesh {
     material_id: Option<u32>,
 }
 
+/// Where an OBJ's geometry came from: a valid scene-cache entry, or tobj's meshes.
+enum Loaded {
+    Cached(Geometry),
+    Parsed(Vec<ObjMesh>),
+}
+
 /// The scene as loaded: plain data, validated, before compilation.
 #[derive(Debug, Clone)]
 pub struct SceneDesc {
@@ -147,8 +153,8 @@ fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>, cache:
     // A hit hashes the OBJ as it reads it, never holding its text: the text is three times the
     // entry, and its freed pages would stay in the heap.
     let hit = cache.and_then(|c| cached(c, obj_path));
-    let (parsed, materials, mtls, put) = match hit {
-        Some((entry, materials)) => (Err(entry.geometry), Ok(materials), entry.mtls, None),
+    let (loaded, materials, mtls, put) = match hit {
+        Some((entry, materials)) => (Loaded::Cached(entry.geometry), Ok(materials), entry.mtls, None),
         None => {
             let text = super::read_text(obj_path).map_err(|e| Error::at(obj_path, format!("cannot read OBJ: {e}")))?;
             // The check and tobj's parse each read the whole text, so they run side by side
@@ -158,7 +164,7 @@ fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>, cache:
             checked?;
             let (meshes, materials, mtls) = loaded?;
             // The hash of the text parsed, in case the file changed since the cache looked.
-            (Ok(meshes), materials, mtls, cache.map(|c| (c, cache::content_hash(text.as_bytes()))))
+            (Loaded::Parsed(meshes), materials, mtls, cache.map(|c| (c, cache::content_hash(text.as_bytes()))))
         }
     };
     let materials = materials.map_err(|e| Error::at(obj_path, format!("bad material library: {e}")))?;
@@ -178,10 +184,10 @@ fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>, cache:
             Ok(MaterialDesc { mtl: m, diffuse_texture })
         })
         .collect::<Result<Vec<_>, Error>>()?;
-    let from_cache = parsed.is_err();
-    let geometry = match parsed {
-        Ok(meshes) => Geometry::from_meshes(&meshes, materials.len() as u32, materials.iter().any(|m| m.diffuse_texture.is_some())),
-        Err(cached) => cached,
+    let from_cache = matches!(loaded, Loaded::Cached(_));
+    let geometry = match loaded {
+        Loaded::Parsed(meshes) => Geometry::from_meshes(&meshes, materials.len() as u32, materials.iter().any(|m| m.diffuse_texture.is_some())),
+        Loaded::Cached(geometry) => geometry,
     };
     if geometry.triangles.is_empty() {
         return Err(Error::at(obj_path, "no faces to render"));

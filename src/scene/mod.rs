@@ -186,26 +186,25 @@ impl Scene {
                 _ => Vec3A::ZERO,
             })
             .collect();
-        let kept = |i: usize| face_normals[i] != Vec3A::ZERO;
-        let kept_count = (0..g.triangles.len()).into_par_iter().filter(|&i| kept(i)).count();
+        let kept = |n: &Vec3A| *n != Vec3A::ZERO;
+        let kept_count = face_normals.par_iter().filter(|n| kept(n)).count();
         let duplicate_triangles = g.duplicates.len();
         let skipped_triangles = g.triangles.len() - kept_count - duplicate_triangles;
-        let (lo, hi) = (0..g.triangles.len())
-            .into_par_iter()
-            .filter(|&i| kept(i))
-            .flat_map_iter(|i| g.triangles[i].map(|v| g.positions[v as usize]))
+        let (lo, hi) = (face_normals.par_iter().zip(g.triangles.par_iter()))
+            .filter(|(n, _)| kept(n))
+            .flat_map_iter(|(_, tri)| tri.map(|v| g.positions[v as usize]))
             .fold(|| (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY)), |(lo, hi), p| (lo.min(p), hi.max(p)))
             .reduce(|| (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY)), |a, b| (a.0.min(b.0), a.1.max(b.1)));
         // The emitting triangles, numbered as the kept ones are.
         let mut lights = Vec::new();
         let mut tri = 0;
-        for (i, (&material, face)) in g.triangle_material.iter().zip(&face_normals).enumerate() {
-            if *face == Vec3A::ZERO {
+        for ((&material, face), corners) in g.triangle_material.iter().zip(&face_normals).zip(g.triangles.iter()) {
+            if !kept(face) {
                 continue;
             }
             if let Some(radiance) = materials[material as usize].emission {
-                let (p, cross, area) = with_area(&g.positions, &g.triangles[i]).expect("a kept triangle has an area");
-                lights.push(Light::Triangle { tri, p, n: cross.normalize(), area, radiance });
+                let (p, _, area) = with_area(&g.positions, corners).expect("a kept triangle has an area");
+                lights.push(Light::Triangle { tri, p, n: *face, area, radiance });
             }
             tri += 1;
         }
@@ -214,9 +213,9 @@ impl Scene {
         let (triangles, triangle_material) = if kept_count == g.triangles.len() {
             (g.triangles.clone(), g.triangle_material.clone())
         } else {
-            let kept_triangles = g.triangles.iter().zip(&face_normals).filter(|(_, n)| **n != Vec3A::ZERO).map(|(t, _)| *t).collect();
-            let kept_materials = g.triangle_material.iter().zip(&face_normals).filter(|(_, n)| **n != Vec3A::ZERO).map(|(m, _)| *m).collect();
-            face_normals.retain(|n| *n != Vec3A::ZERO);
+            let kept_triangles = g.triangles.iter().zip(&face_normals).filter(|(_, n)| kept(n)).map(|(t, _)| *t).collect();
+            let kept_materials = g.triangle_material.iter().zip(&face_normals).filter(|(_, n)| kept(n)).map(|(m, _)| *m).collect();
+            face_normals.retain(kept);
             (Arc::new(kept_triangles), kept_materials)
         };
         let (lo, hi) = if triangles.is_empty() { (Vec3A::ZERO, Vec3A::ZERO) } else { (lo, hi) };
