@@ -550,6 +550,8 @@ fn run(options: &Options) -> Result<(), Error> {
     if options.version {
         println!("fastpt {}", env!("CARGO_PKG_VERSION"));
         if options.verbose {
+            // Render states carry it: parts from builds whose ids differ never merge.
+            println!("build {}", env!("FASTPT_BUILD_ID"));
             for line in backend_versions() {
                 println!("{line}");
             }

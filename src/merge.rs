@@ -43,7 +43,10 @@ fn check(parts: &[(PathBuf, Header)]) -> Result<(Vec<usize>, Vec<String>), Error
         if h.hash != first.hash {
             return Err(Error::at(
                 path,
-                format!("rendered from other scene files or settings than {first_name} (image hash {:032x}, not {:032x})", h.hash, first.hash),
+                format!(
+                    "rendered from other scene files or settings than {first_name}, or by another fastpt build (image hash {:032x}, not {:032x})",
+                    h.hash, first.hash
+                ),
             ));
         }
         // The scale is a function of the scene, which the hash covers: only damage differs.

@@ -35,12 +35,13 @@ pub struct Plan {
     checkpoint: Option<f64>,
 }
 
-/// The image hash of `job`: the contents of its scene files and everything the options set
+/// The image hash of `job`: fastpt's build (`FASTPT_BUILD_ID`, from build.rs), the contents
+/// of its scene files and everything the options set
 /// that changes the image, except the size and seed (which states keep apart, so a mismatch
 /// can be named) and the sample counts, threads and outputs (which do not change it).
 pub fn image_hash(options: &Options, job: &Job) -> Result<u128, Error> {
     let mut hash = ImageHash::new();
-    hash.update(env!("CARGO_PKG_VERSION").as_bytes());
+    hash.update(env!("FASTPT_BUILD_ID").as_bytes());
     hash.update_files(&job.sources)?;
     let s = &job.settings;
     let settings = format!(
@@ -106,7 +107,7 @@ pub fn plan(options: &Options, job: &mut Job) -> Result<Option<Plan>, Error> {
             }
             if found.hash != header.hash {
                 return mismatch(format!(
-                    "it was rendered from other scene files or settings (image hash {:032x}, here {:032x})",
+                    "it was rendered from other scene files or settings, or by another fastpt build (image hash {:032x}, here {:032x})",
                     found.hash, header.hash
                 ));
             }
