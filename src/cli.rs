@@ -197,6 +197,10 @@ pub struct Options {
     /// every time [default: $XDG_CACHE_HOME/fastpt, else ~/.cache/fastpt].
     #[arg(long, value_name = "DIR")]
     pub scene_cache: Option<PathBuf>,
+    /// The scene cache's size limit, in MiB: writing an entry removes the least recently used
+    /// others until the entries fit, and an entry larger than the limit is not kept.
+    #[arg(long, value_name = "MIB", default_value_t = scene::SceneCache::DEFAULT_MAX_BYTES >> 20)]
+    pub scene_cache_limit: u64,
     /// Print the version (with --verbose, also the backends').
     #[arg(short = 'V', long)]
     pub version: bool,
@@ -484,7 +488,8 @@ pub fn scene_cache(options: &Options) -> Option<scene::SceneCache> {
         Some(dir) => Some(dir.clone()),
         None => scene::SceneCache::default_dir(),
     };
-    dir.map(|dir| scene::SceneCache { dir, min_bytes: scene::SceneCache::DEFAULT_MIN_BYTES })
+    let max_bytes = options.scene_cache_limit.saturating_mul(1 << 20);
+    dir.map(|dir| scene::SceneCache { dir, min_bytes: scene::SceneCache::DEFAULT_MIN_BYTES, max_bytes })
 }
 
 /// `scene::load_cached` with `options`' cache; a cache that cannot be written is a warning.

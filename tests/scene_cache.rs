@@ -20,7 +20,7 @@ fn a_hit_loads_the_scene_a_parse_loads_for_every_shipped_scene() {
     assert!(scenes.len() >= 5, "{scenes:?}");
     let dir = temp_dir("scene-cache-shipped");
     // Every size cached, so these small scenes (normals, textures, several MTLs) all go through it.
-    let cache = SceneCache { dir: dir.clone(), min_bytes: 0 };
+    let cache = SceneCache { dir: dir.clone(), min_bytes: 0, max_bytes: u64::MAX };
     for scene in &scenes {
         // Debug prints each float so that it reads back to the same bits (-0.0 included).
         let parsed = format!("{:?}", load(scene).unwrap());
@@ -45,7 +45,7 @@ fn a_hit_leaves_out_the_triangles_a_parse_does() {
     std::fs::write(dir.join("d.obj"), obj).unwrap();
     std::fs::write(dir.join("d.mtl"), "newmtl light\nKd 0 0 0\nKe 1 1 1\nnewmtl white\nKd 0.8 0.8 0.8\n").unwrap();
     let scene = dir.join("d.obj");
-    let cache = SceneCache { dir: dir.join("cache"), min_bytes: 0 };
+    let cache = SceneCache { dir: dir.join("cache"), min_bytes: 0, max_bytes: u64::MAX };
     let parsed = load(&scene).unwrap();
     assert_eq!(parsed.geometry.duplicates, [4, 6, 7], "the test's duplicates");
     let (first, written) = load_cached(&scene, Some(&cache)).unwrap();

@@ -7,7 +7,8 @@
 //! this format and fastpt version, its checksum holds, and the OBJ's and each of its MTLs'
 //! contents have the XXH3-128 hashes it recorded; anything else is a miss, after which the
 //! scene is parsed and the entry rewritten. A hit gives the parse's very meshes, so renders
-//! are bit-identical with or without the cache.
+//! are bit-identical with or without the cache. The entries' total size is bounded: writing
+//! one removes the least recently used others (`SceneCache::max_bytes`).
 //!
 //! The format (little-endian): `FPSC`, `FORMAT` (u32), fastpt's version (u64 length, bytes),
 //! the OBJ's hash (u128); the MTL count (u64), each MTL's path (u64 length, bytes) and hash;
@@ -25,18 +26,21 @@ use std::io::{BufReader, BufWriter, Read, Write};
 use std::os::unix::ffi::{OsStrExt, OsStringExt};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::time::SystemTime;
 use xxhash_rust::xxh3::{xxh3_128, xxh3_64, Xxh3Default};
 
 const MAGIC: &[u8; 4] = b"FPSC";
 /// Changes whenever the entry layout or the meaning of a parsed mesh does.
 const FORMAT: u32 = 2;
 
-/// Where parsed OBJ geometry is cached, and from what size.
+/// Where parsed OBJ geometry is cached, from what size, and how much of it is kept.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct SceneCache {
     pub dir: PathBuf,
     /// OBJ files smaller than this are not cached.
     pub min_bytes: u64,
+    /// The entries' total size after a write: the least recently used go first.
+    pub max_bytes: u64,
 }
 
 /// An MTL the OBJ named, and the hash of its contents.
@@ -89,6 +93,8 @@ impl SceneCache {
     /// OBJ files smaller than this are parsed every time: they parse in under 0.1 s, and
     /// caching them would fill the cache with every small scene ever rendered.
     pub const DEFAULT_MIN_BYTES: u64 = 4 << 20;
+    /// About fourteen 10⁷-triangle scenes (an entry takes 28 bytes a triangle).
+    pub const DEFAULT_MAX_BYTES: u64 = 4 << 30;
 
     /// `$XDG_CACHE_HOME/fastpt`, else `$HOME/.cache/fastpt`; `None` when neither is set.
     pub fn default_dir() -> Option<PathBuf> {
@@ -125,7 +131,11 @@ impl SceneCache {
             (hashing.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)), read)
         });
         match (obj_hash, read) {
-            (Some(obj_hash), Some((entry, hash))) if hash == obj_hash => Some(entry),
+            (Some(obj_hash), Some((entry, hash))) if hash == obj_hash => {
+                // A hit marks the entry used, for `evict`; failing to is harmless.
+                let _ = File::options().write(true).open(self.entry_path(obj_path)).and_then(|f| f.set_modified(SystemTime::now()));
+                Some(entry)
+            }
             _ => None,
         }
     }
@@ -142,7 +152,44 @@ impl SceneCache {
         if written.is_err() {
             let _ = std::fs::remove_file(&temporary);
         }
-        written.map_err(|e| format!("{}: {e}", path.display()))
+        written.map_err(|e| format!("{}: {e}", path.display()))?;
+        if self.evict(&path) {
+            return Err(format!("{}: the entry alone is larger than the cache's limit of {} MiB", path.display(), self.max_bytes >> 20));
+        }
+        Ok(())
+    }
+
+    /// Makes the entries fit in `max_bytes` after `written` was written: removes `written`
+    /// if it alone does not fit (and says so), else the least recently used others (by
+    /// modification time, which a hit renews). Best effort: another fastpt may be removing or
+    /// writing entries too.
+    fn evict(&self, written: &Path) -> bool {
+        let Ok(listing) = std::fs::read_dir(&self.dir) else { return false };
+        let mut others: Vec<(SystemTime, u64, PathBuf)> = Vec::new();
+        let mut total = 0;
+        for (path, meta) in listing.filter_map(|e| e.ok().and_then(|e| Some((e.path(), e.metadata().ok()?)))) {
+            if path.extension().is_none_or(|x| x != "fpsc") || !meta.is_file() {
+                continue;
+            }
+            total += meta.len();
+            if path == written {
+                if meta.len() > self.max_bytes {
+                    return std::fs::remove_file(&path).is_ok();
+                }
+            } else if let Ok(modified) = meta.modified() {
+                others.push((modified, meta.len(), path));
+            }
+        }
+        others.sort_unstable();
+        for (_, len, path) in others {
+            if total <= self.max_bytes {
+                break;
+            }
+            if std::fs::remove_file(&path).is_ok() {
+                total -= len;
+            }
+        }
+        false
     }
 }
 
@@ -425,7 +472,7 @@ mod tests {
     #[test]
     fn get_requires_the_recorded_obj_hash_and_path() {
         let dir = std::env::temp_dir().join(format!("fastpt-cache-test-{}", std::process::id()));
-        let cache = SceneCache { dir: dir.clone(), min_bytes: 0 };
+        let cache = SceneCache { dir: dir.clone(), min_bytes: 0, max_bytes: u64::MAX };
         let obj = Path::new("scenes/x.obj");
         assert_eq!(cache.get(obj, || Some(42)), None, "an empty cache");
         let put = |hash, e: &Entry| cache.put(obj, hash, &e.geometry, &e.mtls).unwrap();
@@ -440,6 +487,35 @@ mod tests {
         put(43, &changed);
         assert_eq!(cache.get(obj, || Some(43)), Some(changed));
         assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+    #[test]
+    fn a_full_cache_drops_its_least_recently_used_entries() {
+        let dir = std::env::temp_dir().join(format!("fastpt-cache-evict-{}", std::process::id()));
+        let e = entry();
+        let size = encoded(42, &e).len() as u64;
+        // Room for two entries, not three.
+        let cache = SceneCache { dir: dir.clone(), min_bytes: 0, max_bytes: 2 * size + size / 2 };
+        let objs = ["a.obj", "b.obj", "c.obj"].map(Path::new);
+        let put = |obj| cache.put(obj, 42, &e.geometry, &e.mtls);
+        let age = |obj, seconds| {
+            let t = SystemTime::UNIX_EPOCH + std::time::Duration::from_secs(seconds);
+            File::options().write(true).open(cache.entry_path(obj)).unwrap().set_modified(t).unwrap();
+        };
+        put(objs[0]).unwrap();
+        put(objs[1]).unwrap();
+        age(objs[0], 1000);
+        age(objs[1], 2000);
+        // A hit renews a, so b is now the least recently used.
+        assert!(cache.get(objs[0], || Some(42)).is_some());
+        put(objs[2]).unwrap();
+        let present = objs.map(|obj| cache.entry_path(obj).exists());
+        assert_eq!(present, [true, false, true], "a (used), b (dropped), c (new)");
+        // An entry larger than the whole cache is not kept, and says so; the others stay.
+        let small = SceneCache { max_bytes: size - 1, ..cache.clone() };
+        let problem = small.put(Path::new("d.obj"), 42, &e.geometry, &e.mtls).unwrap_err();
+        assert!(problem.contains("larger than the cache's limit"), "{problem}");
+        assert!(!small.entry_path(Path::new("d.obj")).exists());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
