@@ -41,36 +41,14 @@ fn main() {
     println!("cargo:rustc-env=FASTPT_EMBREE_ORIGIN={} ({})", found.origin, found.lib_dir.display());
 }
 
-/// `FASTPT_BUILD_ID`: a hash of the sources and the locked dependencies, which render states
-/// carry so that samples from different code are never merged. A hash, not the git commit:
-/// it also tells apart uncommitted changes and builds from a tarball.
+include!("src/build_id.rs");
+
+/// `FASTPT_BUILD_ID` (`source_hash`), which render states carry so that samples from
+/// different code are never merged. A hash, not the git commit: it also tells apart
+/// uncommitted changes and builds from a tarball.
 fn build_id() {
     let root = PathBuf::from(env::var("CARGO_MANIFEST_DIR").unwrap());
-    let mut files = vec![root.join("Cargo.lock"), root.join("Cargo.toml")];
-    let mut dirs = vec![root.join("src")];
-    while let Some(dir) = dirs.pop() {
-        for entry in std::fs::read_dir(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display())) {
-            let path = entry.unwrap().path();
-            if path.is_dir() {
-                dirs.push(path);
-            } else {
-                files.push(path);
-            }
-        }
-    }
-    files.sort();
-    // FNV-1a over each file's path (relative, so that a clone elsewhere gets the same id) and
-    // contents, each prefixed by its length.
-    let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
-    for file in &files {
-        let name = file.strip_prefix(&root).unwrap().to_string_lossy().into_owned();
-        let contents = std::fs::read(file).unwrap_or_default();
-        for part in [name.as_bytes(), &contents] {
-            for &b in (part.len() as u64).to_le_bytes().iter().chain(part) {
-                hash = (hash ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
-            }
-        }
-    }
+    let hash = source_hash(&root).unwrap_or_else(|e| panic!("cannot hash the sources for the build id: {e}"));
     println!("cargo:rerun-if-changed=src");
     println!("cargo:rerun-if-changed=Cargo.lock");
     println!("cargo:rerun-if-changed=Cargo.toml");

@@ -5,6 +5,8 @@ pub mod accel;
 pub mod adaptive;
 pub mod bench;
 pub mod bsdf;
+#[cfg(test)]
+mod build_id;
 pub mod camera;
 pub mod cli;
 pub mod compare;
