@@ -127,3 +127,20 @@ fn a_quality_preset_fills_in_only_what_flags_and_the_scene_file_leave_open() {
     std::fs::write(dir.join("s.toml"), "").unwrap();
     assert_rejected(&[scene.to_str().unwrap(), "--quality", "ultra", "-o", out.to_str().unwrap()], &out, &["ultra"]);
 }
+
+#[test]
+fn a_closed_output_pipe_ends_fastpt_without_a_panic() {
+    use std::os::unix::process::ExitStatusExt;
+    // The pipe's reader is gone before fastpt writes, so its first line meets EPIPE.
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_fastpt"))
+        .args(["-V", "--verbose"])
+        .env("RUST_BACKTRACE", "0")
+        .stdout(writer)
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .unwrap();
+    assert!(!stderr(&out).contains("panicked"), "{}", stderr(&out));
+    assert_eq!(out.status.signal(), Some(libc::SIGPIPE), "{:?}", out.status);
+}
