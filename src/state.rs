@@ -26,6 +26,7 @@ use crate::film::{Accumulator, Buffer, ExactSum, PixelSums, SUM_EXPONENT_LIMIT};
 use std::io::Read;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
+use xxhash_rust::xxh3::Xxh3Default;
 
 pub const MAGIC: [u8; 8] = *b"FPSTATE\0";
 /// The format version this fastpt writes and reads; any other is refused, never guessed at.
@@ -76,34 +77,35 @@ pub(crate) fn checksum(body: &[u8]) -> u64 {
     sum.0
 }
 
-/// FNV-1a, 128-bit, over the contents of every scene file and a description of the resolved
-/// camera, lights and settings: two renders with the same hash, seed and size draw the same
-/// samples, so their states may be merged.
-pub struct ImageHash(u128);
+/// XXH3-128 over fastpt's build id, the contents of every scene file and a description of
+/// the resolved camera, lights and settings: two renders with the same hash, seed and size
+/// draw the same samples, so their states may be merged. Each file is streamed through its
+/// own XXH3-128 (`scene::file_hash`): an FNV-1a over the file read whole took 2.2 s and
+/// 490 MB more for each shard of a 788 MB OBJ.
+pub struct ImageHash(Xxh3Default);
 
 impl ImageHash {
     pub fn new() -> ImageHash {
-        ImageHash(0x6c62_272e_07bb_0142_62b8_2175_6295_c58d)
+        ImageHash(Xxh3Default::new())
     }
 
     /// Adds `bytes`, prefixed by their length so that no two sequences of parts collide.
     pub fn update(&mut self, bytes: &[u8]) {
-        for &b in (bytes.len() as u64).to_le_bytes().iter().chain(bytes) {
-            self.0 = (self.0 ^ b as u128).wrapping_mul(0x0000_0000_0100_0000_0000_0000_0000_013b);
-        }
+        self.0.update(&(bytes.len() as u64).to_le_bytes());
+        self.0.update(bytes);
     }
 
-    /// Adds the contents of each file.
+    /// Adds the contents of each file, by their hash.
     pub fn update_files(&mut self, files: &[PathBuf]) -> Result<(), Error> {
         for file in files {
-            let bytes = std::fs::read(file).map_err(|e| Error::at(file, format!("cannot read to hash it: {e}")))?;
-            self.update(&bytes);
+            let hash = crate::scene::file_hash(file).map_err(|e| Error::at(file, format!("cannot read to hash it: {e}")))?;
+            self.update(&hash.to_le_bytes());
         }
         Ok(())
     }
 
     pub fn finish(&self) -> u128 {
-        self.0
+        self.0.digest128()
     }
 }
 
@@ -323,6 +325,34 @@ mod tests {
         checksum.update(&miscounted);
         miscounted.extend_from_slice(&checksum.0.to_le_bytes());
         assert!(refusal(&miscounted).contains("pixel (1, 0) holds 8 samples, not the 7 of samples 5..12"), "{}", refusal(&miscounted));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+    #[test]
+    fn the_image_hash_follows_every_byte_of_the_scene_files_and_their_order() {
+        let dir = std::env::temp_dir().join(format!("fastpt-image-hash-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = |name: &str, contents: &[u8]| {
+            let p = dir.join(name);
+            std::fs::write(&p, contents).unwrap();
+            p
+        };
+        // Large enough for the streamed hash to take several pieces.
+        let mut big = vec![7u8; 300_000];
+        let (a, b) = (file("a.obj", &big), file("b.mtl", b"newmtl x"));
+        big[299_999] = 8;
+        let a_edited = file("a-edited.obj", &big);
+        let hash = |files: &[PathBuf]| {
+            let mut h = ImageHash::new();
+            h.update_files(files).unwrap();
+            h.finish()
+        };
+        let same_bytes = file("copy.obj", &std::fs::read(&a).unwrap());
+        assert_eq!(hash(&[a.clone(), b.clone()]), hash(&[same_bytes, b.clone()]), "contents, not paths");
+        assert_ne!(hash(&[a.clone(), b.clone()]), hash(&[a_edited, b.clone()]), "the last byte of a file");
+        assert_ne!(hash(&[a.clone(), b.clone()]), hash(&[b.clone(), a.clone()]), "the files' order");
+        let missing = dir.join("missing.mtl");
+        let problem = ImageHash::new().update_files(&[a, missing]).unwrap_err().to_string();
+        assert!(problem.contains("missing.mtl") && problem.contains("cannot read to hash it"), "{problem}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
