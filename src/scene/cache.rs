@@ -4,13 +4,15 @@
 //!
 //! One entry per OBJ path, `<dir>/<XXH3-64 of the absolute path>.fpsc`, so editing a scene
 //! replaces its entry rather than adding one. An entry is used only when it was written by
-//! this format and fastpt version, its checksum holds, and the OBJ's and each of its MTLs'
+//! this format and fastpt build (`FASTPT_BUILD_ID`, a hash of the sources, so that a change to
+//! the parser cannot hand out geometry the old one made), its checksum holds, and the OBJ's and each of its MTLs'
 //! contents have the XXH3-128 hashes it recorded; anything else is a miss, after which the
 //! scene is parsed and the entry rewritten. A hit gives the parse's very meshes, so renders
 //! are bit-identical with or without the cache. The entries' total size is bounded: writing
-//! one removes the least recently used others (`SceneCache::max_bytes`).
+//! one removes the least recently used others (`SceneCache::max_bytes`), and the temporaries of
+//! writers that were killed.
 //!
-//! The format (little-endian): `FPSC`, `FORMAT` (u32), fastpt's version (u64 length, bytes),
+//! The format (little-endian): `FPSC`, `FORMAT` (u32), the build id (u64 length, bytes),
 //! the OBJ's hash (u128); the MTL count (u64), each MTL's path (u64 length, bytes) and hash;
 //! then the scene's `Geometry`, each array a u64 count then its elements: the positions (3
 //! f32), the normals and texture coordinates (a u8, 1 when present, then 3 or 2 f32), the
@@ -32,6 +34,9 @@ use xxhash_rust::xxh3::{xxh3_128, xxh3_64, Xxh3Default};
 const MAGIC: &[u8; 4] = b"FPSC";
 /// Changes whenever the entry layout or the meaning of a parsed mesh does.
 const FORMAT: u32 = 2;
+/// A writer renews its temporary's modification time with every piece it writes, so one left
+/// untouched this long belongs to a fastpt that was killed while writing, and is removed.
+const STALE_TEMPORARY: std::time::Duration = std::time::Duration::from_secs(3600);
 
 /// Where parsed OBJ geometry is cached, from what size, and how much of it is kept.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -162,13 +167,24 @@ impl SceneCache {
     /// Makes the entries fit in `max_bytes` after `written` was written: removes `written`
     /// if it alone does not fit (and says so), else the least recently used others (by
     /// modification time, which a hit renews). Best effort: another fastpt may be removing or
-    /// writing entries too.
+    /// writing entries too. Stale temporaries go as well (`STALE_TEMPORARY`).
     fn evict(&self, written: &Path) -> bool {
         let Ok(listing) = std::fs::read_dir(&self.dir) else { return false };
         let mut others: Vec<(SystemTime, u64, PathBuf)> = Vec::new();
         let mut total = 0;
+        let now = SystemTime::now();
         for (path, meta) in listing.filter_map(|e| e.ok().and_then(|e| Some((e.path(), e.metadata().ok()?)))) {
-            if path.extension().is_none_or(|x| x != "fpsc") || !meta.is_file() {
+            if !meta.is_file() {
+                continue;
+            }
+            if path.extension().is_some_and(|x| x == "tmp") {
+                let age = meta.modified().ok().and_then(|modified| now.duration_since(modified).ok());
+                if age.is_some_and(|age| age > STALE_TEMPORARY) {
+                    let _ = std::fs::remove_file(&path);
+                }
+                continue;
+            }
+            if path.extension().is_none_or(|x| x != "fpsc") {
                 continue;
             }
             total += meta.len();
@@ -247,7 +263,7 @@ fn encode(out: impl Write, obj_hash: u128, geometry: &Geometry, mtls: &[MtlSourc
     let mut w = Writer { inner: out, hasher: Xxh3Default::new() };
     w.put(MAGIC)?;
     w.put(&FORMAT.to_le_bytes())?;
-    w.bytes(env!("CARGO_PKG_VERSION").as_bytes())?;
+    w.bytes(env!("FASTPT_BUILD_ID").as_bytes())?;
     w.put(&obj_hash.to_le_bytes())?;
     w.put(&(mtls.len() as u64).to_le_bytes())?;
     for mtl in mtls {
@@ -279,10 +295,10 @@ fn read_words<const N: usize, const B: usize>(bytes: &[u8; B]) -> [u32; N] {
 }
 
 /// The entry and OBJ hash in the `len` bytes of `input`, or `None` for anything but a whole,
-/// valid entry of this format and version. No count in it can allocate more than `len` bytes.
+/// valid entry of this format and build. No count in it can allocate more than `len` bytes.
 fn decode(input: impl Read, len: u64) -> Option<(Entry, u128)> {
     let mut r = Reader { inner: input, hasher: Xxh3Default::new(), left: len.checked_sub(16)? };
-    if r.take(4)? != MAGIC || r.u32()? != FORMAT || r.bytes()? != env!("CARGO_PKG_VERSION").as_bytes() {
+    if r.take(4)? != MAGIC || r.u32()? != FORMAT || r.bytes()? != env!("FASTPT_BUILD_ID").as_bytes() {
         return None;
     }
     let obj_hash = r.u128()?;
@@ -449,6 +465,20 @@ mod tests {
     }
 
     #[test]
+    fn an_entry_written_by_another_build_is_a_miss() {
+        let bytes = encoded(42, &entry());
+        let id = env!("FASTPT_BUILD_ID").as_bytes();
+        let start = MAGIC.len() + 4 + 8;
+        assert_eq!(&bytes[start..start + id.len()], id, "the header names this build");
+        // The same entry from other sources, its checksum valid.
+        let mut other = bytes[..bytes.len() - 16].to_vec();
+        other[start] = if other[start] == b'0' { b'1' } else { b'0' };
+        let checksum = xxh3_128(&other);
+        other.extend_from_slice(&checksum.to_le_bytes());
+        assert!(decoded(&other).is_none());
+    }
+
+    #[test]
     fn an_entry_whose_geometry_does_not_hold_together_is_a_miss() {
         let broken: [fn(&mut Geometry); 7] = [
             |g| Arc::make_mut(&mut g.triangles)[2][1] = 4,
@@ -516,6 +546,25 @@ mod tests {
         let problem = small.put(Path::new("d.obj"), 42, &e.geometry, &e.mtls).unwrap_err();
         assert!(problem.contains("larger than the cache's limit"), "{problem}");
         assert!(!small.entry_path(Path::new("d.obj")).exists());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_write_removes_the_temporaries_of_killed_writers_only() {
+        let dir = std::env::temp_dir().join(format!("fastpt-cache-stale-{}", std::process::id()));
+        let cache = SceneCache { dir: dir.clone(), min_bytes: 0, max_bytes: u64::MAX };
+        std::fs::create_dir_all(&dir).unwrap();
+        let (stale, live) = (dir.join("0123.fpsc.7.tmp"), dir.join("4567.fpsc.8.tmp"));
+        for temporary in [&stale, &live] {
+            std::fs::write(temporary, b"part of an entry").unwrap();
+        }
+        let written = SystemTime::now() - STALE_TEMPORARY - std::time::Duration::from_secs(60);
+        File::options().write(true).open(&stale).unwrap().set_modified(written).unwrap();
+        let e = entry();
+        cache.put(Path::new("a.obj"), 42, &e.geometry, &e.mtls).unwrap();
+        assert!(!stale.exists(), "untouched for over an hour: its writer is gone");
+        assert!(live.exists(), "being written");
+        assert!(cache.entry_path(Path::new("a.obj")).exists());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
