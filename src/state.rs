@@ -15,7 +15,7 @@
 //! | 36 | 16 | image hash (`ImageHash`) |
 //! | 52 | 4 | the sums' scale exponent e (i32): they hold radiance × 2^−e (`film::sum_exponent`) |
 //! | 56 | 156 per pixel | pixels, row-major from the top left (below) |
-//! | end − 8 | 8 | FNV-1a 64 of every byte before it |
+//! | end − 8 | 8 | XXH3-64 of every byte before it |
 //!
 //! A pixel is its sample count (u32), the exact sums of R, G, B and then of R², G², B², each sum
 //! 24 bytes (`film::ExactSum`: a 192-bit two's complement integer in units of 2^-64, low limb
@@ -26,11 +26,11 @@ use crate::film::{Accumulator, Buffer, ExactSum, PixelSums, SUM_EXPONENT_LIMIT};
 use std::io::Read;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
-use xxhash_rust::xxh3::Xxh3Default;
+use xxhash_rust::xxh3::{xxh3_64, Xxh3Default};
 
 pub const MAGIC: [u8; 8] = *b"FPSTATE\0";
 /// The format version this fastpt writes and reads; any other is refused, never guessed at.
-pub const VERSION: u32 = 3;
+pub const VERSION: u32 = 4;
 const HEADER_BYTES: usize = 56;
 const BUFFER_BYTES: usize = 4 + 6 * 24;
 const PIXEL_BYTES: usize = BUFFER_BYTES + 8;
@@ -55,26 +55,11 @@ impl Header {
     }
 }
 
-/// FNV-1a, 64-bit: the state file's checksum against truncation and corruption.
-struct Fnv64(u64);
-
-impl Fnv64 {
-    fn new() -> Fnv64 {
-        Fnv64(0xcbf2_9ce4_8422_2325)
-    }
-
-    fn update(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.0 = (self.0 ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
-        }
-    }
-}
-
-/// The checksum of a state whose other bytes are `body` (the fuzz target sets it too).
+/// The checksum of a state whose other bytes are `body`, against truncation and corruption
+/// (the fuzz target sets it too): XXH3-64, where FNV-1a 64 took about 0.17 s of a 0.7 s merge
+/// of two 57 MB parts.
 pub(crate) fn checksum(body: &[u8]) -> u64 {
-    let mut sum = Fnv64::new();
-    sum.update(body);
-    sum.0
+    xxh3_64(body)
 }
 
 /// XXH3-128 over fastpt's build id, the contents of every scene file and a description of
@@ -310,7 +295,7 @@ mod tests {
         assert!(refusal(&flipped).contains("checksum mismatch"));
         let mut version = good.clone();
         version[8] = 1;
-        assert!(refusal(&version).contains("format version 1, but this fastpt reads version 3"));
+        assert!(refusal(&version).contains("format version 1, but this fastpt reads version 4"));
         assert!(refusal(b"P6 3 2 255").contains("not a fastpt render state"));
         // A huge size in the header is refused from the header, before anything is allocated.
         let mut huge = good.clone();
@@ -321,9 +306,8 @@ mod tests {
         // A pixel whose count disagrees with the header, with a valid checksum.
         let mut miscounted = good[..good.len() - CHECKSUM_BYTES].to_vec();
         miscounted[HEADER_BYTES + PIXEL_BYTES] += 1;
-        let mut checksum = Fnv64::new();
-        checksum.update(&miscounted);
-        miscounted.extend_from_slice(&checksum.0.to_le_bytes());
+        let sum = xxh3_64(&miscounted);
+        miscounted.extend_from_slice(&sum.to_le_bytes());
         assert!(refusal(&miscounted).contains("pixel (1, 0) holds 8 samples, not the 7 of samples 5..12"), "{}", refusal(&miscounted));
         std::fs::remove_dir_all(&dir).unwrap();
     }

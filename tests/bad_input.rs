@@ -374,11 +374,11 @@ fn devices_and_pipes_are_refused_before_reading() {
     assert_render_rejected(&scene, &out, &[], &["/dev/zero", "cannot read texture: not a regular file"]);
 }
 
-/// `bytes` with its last 8, the checksum (FNV-1a 64 of the rest), set right: a state damaged
+/// `bytes` with its last 8, the checksum (XXH3-64 of the rest), set right: a state damaged
 /// in a way the checksum cannot see, as a writer's bug or a crafted file would be.
 fn with_checksum(mut bytes: Vec<u8>) -> Vec<u8> {
     let body = bytes.len() - 8;
-    let sum = bytes[..body].iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3));
+    let sum = xxhash_rust::xxh3::xxh3_64(&bytes[..body]);
     bytes[body..].copy_from_slice(&sum.to_le_bytes());
     bytes
 }

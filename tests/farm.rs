@@ -177,7 +177,7 @@ fn merge_refuses_parts_of_other_renders_overlaps_gaps_and_damaged_states() {
         (&late, &["late.fpst", "samples 4..12", "are in no part", "--allow-gaps"]),
         (&truncated, &["truncated.fpst", "truncated render state"]),
         (&corrupt, &["corrupt.fpst", "corrupt render state: checksum mismatch"]),
-        (&version, &["version.fpst", "render state format version 1", "reads version 3"]),
+        (&version, &["version.fpst", "render state format version 1", "reads version 4"]),
     ];
     for (other, needles) in cases {
         assert_rejected(&["merge", path(&a), path(other), "-o", o], &out, needles);
