@@ -75,6 +75,34 @@ fn log_range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
     lo / pad..hi * pad
 }
 
+/// Ticks at 1, 2 and 5 times each power of ten in `range` (only the powers where it spans more
+/// than five decades): plotters' own log ticks left a range within one decade with a single
+/// label, and crowded others.
+fn log_ticks(range: &std::ops::Range<f64>) -> Vec<f64> {
+    let (lo, hi) = (range.start.log10().floor() as i32, range.end.log10().ceil() as i32);
+    let steps: &[f64] = if hi - lo > 5 { &[1.0] } else { &[1.0, 2.0, 5.0] };
+    (lo..=hi).flat_map(|e| steps.iter().map(move |m| m * 10f64.powi(e))).filter(|t| range.contains(t)).collect()
+}
+
+/// A tick value with just the decimals it needs: `0.002`, `5`, `2000`.
+fn tick_label(v: f64) -> String {
+    format!("{v:.*}", (-v.log10().floor()).max(0.0) as usize)
+}
+
+/// The upper corner of the plot area that fewer of `points` fall in (upper right on a tie), so
+/// that the legend covers no data: rising curves leave the upper left free, falling ones the
+/// upper right.
+fn legend_corner(points: &[(f64, f64)], x: &std::ops::Range<f64>, y: &std::ops::Range<f64>) -> SeriesLabelPosition {
+    let fraction = |v: f64, r: &std::ops::Range<f64>| (v / r.start).log10() / (r.end / r.start).log10();
+    let upper: Vec<f64> = points.iter().filter(|p| fraction(p.1, y) > 0.6).map(|p| fraction(p.0, x)).collect();
+    let (left, right) = (upper.iter().filter(|&&u| u < 0.45).count(), upper.iter().filter(|&&u| u > 0.55).count());
+    if left < right {
+        SeriesLabelPosition::UpperLeft
+    } else {
+        SeriesLabelPosition::UpperRight
+    }
+}
+
 /// Draws `curves` as lines with markers on log-log axes, each in its own colour with a legend
 /// entry, and writes the PNG (`write_png`).
 pub fn write_log_log(path: &Path, size: (u32, u32), plot: &LogLog, curves: &[Curve]) -> Result<(), Error> {
@@ -89,14 +117,14 @@ pub fn write_log_log(path: &Path, size: (u32, u32), plot: &LogLog, curves: &[Cur
             .margin(16)
             .x_label_area_size(44)
             .y_label_area_size(72)
-            .build_cartesian_2d(x_range.clone().log_scale(), y_range.clone().log_scale())?;
+            .build_cartesian_2d(x_range.clone().log_scale(), y_range.clone().log_scale().with_key_points(log_ticks(&y_range)))?;
         chart
             .configure_mesh()
             .x_desc(plot.x_label)
             .y_desc(plot.y_label)
             // Counts (triangles) get exponents; seconds keep their decimals.
             .x_label_formatter(&|x| if *x >= 1e3 { format!("{x:.0e}") } else { format!("{x:.3}") })
-            .y_label_formatter(&|y| format!("{y:.1e}"))
+            .y_label_formatter(&|y| tick_label(*y))
             .label_style((FONT, 13))
             .axis_desc_style((FONT, 14))
             .draw()?;
@@ -118,7 +146,7 @@ pub fn write_log_log(path: &Path, size: (u32, u32), plot: &LogLog, curves: &[Cur
         }
         chart
             .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
+            .position(legend_corner(&all().copied().collect::<Vec<_>>(), &x_range, &y_range))
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
             .label_font((FONT, 13))
@@ -138,6 +166,24 @@ mod tests {
         assert!(steps.windows(2).all(|w| w[1] > w[0]), "lightness must increase: {steps:?}");
         assert_eq!(colour(-1.0), colour(0.0));
         assert_eq!(colour(2.0), colour(1.0));
+    }
+
+    #[test]
+    fn log_ticks_are_one_two_five_per_decade_and_read_plainly() {
+        assert_eq!(log_ticks(&(1.3..9.0)), [2.0, 5.0]);
+        assert_eq!(log_ticks(&(0.0015..0.03)), [0.002, 0.005, 0.01, 0.02]);
+        assert_eq!(log_ticks(&(0.5..2e6)), [1.0, 10.0, 100.0, 1e3, 1e4, 1e5, 1e6], "over five decades, powers only");
+        let labels: Vec<String> = [0.002, 0.05, 1.0, 5.0, 2000.0].map(tick_label).into();
+        assert_eq!(labels, ["0.002", "0.05", "1", "5", "2000"]);
+    }
+
+    #[test]
+    fn the_legend_goes_to_the_upper_corner_the_curves_leave_free() {
+        let (x, y) = (1.0..1e4, 1.0..1e4);
+        let rising = [(2.0, 2.0), (100.0, 100.0), (5e3, 5e3)];
+        let falling = [(2.0, 5e3), (100.0, 100.0), (5e3, 2.0)];
+        assert!(matches!(legend_corner(&rising, &x, &y), SeriesLabelPosition::UpperLeft));
+        assert!(matches!(legend_corner(&falling, &x, &y), SeriesLabelPosition::UpperRight));
     }
 
     #[test]
