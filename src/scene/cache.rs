@@ -426,6 +426,15 @@ mod tests {
         bytes
     }
 
+    /// The entry `bytes` with its body changed by `change` and the checksum made valid again.
+    fn rechecked(bytes: &[u8], change: impl FnOnce(&mut [u8])) -> Vec<u8> {
+        let mut body = bytes[..bytes.len() - 16].to_vec();
+        change(&mut body);
+        let checksum = xxh3_128(&body);
+        body.extend_from_slice(&checksum.to_le_bytes());
+        body
+    }
+
     fn decoded(bytes: &[u8]) -> Option<(Entry, u128)> {
         decode(bytes, bytes.len() as u64)
     }
@@ -457,11 +466,7 @@ mod tests {
             assert!(decoded(&damaged).is_none(), "byte {i} flipped");
         }
         // A valid checksum over a body of another format: rejected by its header alone.
-        let mut other = bytes[..bytes.len() - 16].to_vec();
-        other[4] ^= 1;
-        let checksum = xxh3_128(&other);
-        other.extend_from_slice(&checksum.to_le_bytes());
-        assert!(decoded(&other).is_none());
+        assert!(decoded(&rechecked(&bytes, |body| body[4] ^= 1)).is_none());
     }
 
     #[test]
@@ -471,10 +476,7 @@ mod tests {
         let start = MAGIC.len() + 4 + 8;
         assert_eq!(&bytes[start..start + id.len()], id, "the header names this build");
         // The same entry from other sources, its checksum valid.
-        let mut other = bytes[..bytes.len() - 16].to_vec();
-        other[start] = if other[start] == b'0' { b'1' } else { b'0' };
-        let checksum = xxh3_128(&other);
-        other.extend_from_slice(&checksum.to_le_bytes());
+        let other = rechecked(&bytes, |body| body[start] = if body[start] == b'0' { b'1' } else { b'0' });
         assert!(decoded(&other).is_none());
     }
 
