@@ -190,8 +190,9 @@ mod tests {
         assert_eq!((0..3).map(|x| at(x, 1)).collect::<Vec<_>>(), [3.0, 4.0, 5.0]);
         assert_eq!([at(-1, 0), at(-2, 0), at(3, 0), at(4, 0), at(5, 0), at(6, 0)], [0.0, 1.0, 2.0, 1.0, 0.0, 0.0]);
         assert_eq!([at(0, -1), at(0, 2), at(0, 3), at(0, 4)], [0.0, 3.0, 0.0, 0.0]);
-        // Far out, the reflection keeps going with period 6: x = -16 is x = 2.
-        assert_eq!(at(-16, 0), 2.0);
+        // The border is wider than the image, so the reflection keeps going with period 6 out
+        // to the padded image's first and last columns: x = -8 is x = -2, x = 9 is x = 3.
+        assert_eq!([at(-8, 0), at(-7, 0), at(9, 0), at(10, 0)], [1.0, 0.0, 2.0, 1.0]);
     }
 
     #[test]
