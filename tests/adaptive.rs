@@ -6,9 +6,7 @@
 //!   standard errors, and so do the means of every 32×32 block (Šidák-corrected for the
 //!   number of blocks, so that the whole test has a 1% false-alarm rate).
 
-mod common;
-
-use common::{reference, render_with, scene_path, Reference};
+use crate::common::{reference, render_with, scene_path, Reference};
 use fastpt::accel::BackendKind;
 use fastpt::film::Film;
 use fastpt::testing::{sidak_alpha, two_sided_p_value};

@@ -2,9 +2,7 @@
 //! occlusion) on several scenes, and per image (the mean difference, whole and per block).
 #![cfg(feature = "embree")]
 
-mod common;
-
-use common::{image_mean, render_with, scene_path};
+use crate::common::{image_mean, render_with, scene_path};
 use fastpt::accel::Backend;
 use fastpt::accel::{self, BackendKind, BuildOptions, Coherence, Hit, Mesh, Ray};
 use fastpt::bench::{incoherent_rays, intersect_all, occluded_all};

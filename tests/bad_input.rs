@@ -2,9 +2,7 @@
 //! file (or flag) and the problem, never panics, and writes no output. Cases already in
 //! tests/cli.rs (a missing OBJ, MTL or texture, a missing output directory) are not repeated.
 
-mod common;
-
-use common::{assert_rejected, fastpt, stderr, temp_dir, write_scene, TRIANGLE};
+use crate::common::{assert_rejected, fastpt, stderr, temp_dir, write_scene, TRIANGLE};
 use std::path::Path;
 
 /// Small and quick: bad input must be refused long before these matter.

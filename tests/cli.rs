@@ -1,9 +1,7 @@
 //! The binary end to end: bad input gives one line on stderr naming the file and the problem,
 //! exit code 2, and no output file.
 
-mod common;
-
-use common::{assert_rejected, fastpt, scene_path, stderr, temp_dir, write_scene, TRIANGLE};
+use crate::common::{assert_rejected, fastpt, scene_path, stderr, temp_dir, write_scene, TRIANGLE};
 
 #[test]
 fn bad_scenes_are_reported_with_their_file() {

@@ -1,9 +1,7 @@
 //! `fastpt compare` end to end on EXRs written here with the exr crate: the printed metrics,
 //! the exit codes (0, 1 over --max-relmse, 2 for bad input) and the error image.
 
-mod common;
-
-use common::temp_dir;
+use crate::common::temp_dir;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 

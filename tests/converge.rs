@@ -1,9 +1,7 @@
 //! `fastpt converge` end to end: an unbiased estimator's relMSE falls as 1/spp, a truncated
 //! one levels off at its bias, and a reference of the wrong size is an error.
 
-mod common;
-
-use common::{scene_path, temp_dir};
+use crate::common::{scene_path, temp_dir};
 use fastpt::converge::{log_log_slope, CSV_HEADER};
 use std::process::{Command, Output};
 

@@ -2,9 +2,7 @@
 //! lights; mirror, glass and diffuse+mirror surfaces), uniform and power light selection
 //! estimate the same image, over the whole image and over every 16×16 block.
 
-mod common;
-
-use common::{block_z, image_mean, render_bvh, scene_path};
+use crate::common::{block_z, image_mean, render_bvh, scene_path};
 
 #[test]
 fn uniform_and_power_light_selection_agree_with_delta_components() {

@@ -5,10 +5,8 @@
 //! estimated time.
 #![cfg(feature = "oidn")]
 
-mod common;
-
+use crate::common::{fastpt, reference, scene_path, stderr, temp_dir};
 use clap::Parser;
-use common::{fastpt, reference, scene_path, stderr, temp_dir};
 use fastpt::film::read_exr_rgb;
 
 fn relmse(image: &[glam::Vec3A], reference: &[glam::Vec3A]) -> f64 {
@@ -63,7 +61,7 @@ fn denoising_lowers_the_error_and_keeps_the_render_as_the_noisy_layer() {
 fn an_image_without_features_denoises_to_a_finite_one() {
     // The camera sees only the environment: albedo, normal and depth are zero everywhere.
     let dir = temp_dir("denoise-featureless");
-    let scene = common::write_scene(&dir, common::TRIANGLE, None);
+    let scene = crate::common::write_scene(&dir, crate::common::TRIANGLE, None);
     let out = dir.join("env.exr");
     let args = [
         scene.to_str().unwrap(),
@@ -105,7 +103,7 @@ fn the_image_edges_denoise_as_well_as_its_inside() {
     // radiance is exactly 0.5, and only OIDN's edge handling can tell the rim from the inside.
     let dir = temp_dir("denoise-edges");
     let obj = "mtllib s.mtl\nusemtl w\nv -100 -100 0\nv 100 -100 0\nv 100 100 0\nv -100 100 0\nf 1 2 3 4\n";
-    let scene = common::write_scene(&dir, obj, Some("newmtl w\nKd 0.5 0.5 0.5\n"));
+    let scene = crate::common::write_scene(&dir, obj, Some("newmtl w\nKd 0.5 0.5 0.5\n"));
     let out = dir.join("plane.exr");
     let args = [
         scene.to_str().unwrap(),

@@ -1,9 +1,7 @@
 //! A render is a pure function of scene, settings and seed: neither the thread count nor the
 //! backend's parallel build changes a bit, and the written file is the same bytes every time.
 
-mod common;
-
-use common::{render_with, scene_path, temp_dir};
+use crate::common::{render_with, scene_path, temp_dir};
 use fastpt::accel::BackendKind;
 use std::process::Command;
 

@@ -2,9 +2,7 @@
 //! image: their means agree within statistical error, over the whole image and over every
 //! 16×16 block (Šidák-corrected), so bias that moves energy around the image shows too.
 
-mod common;
-
-use common::{block_z, icosphere, image_mean, render_bvh, scene_path, temp_dir, write_scene};
+use crate::common::{block_z, icosphere, image_mean, render_bvh, scene_path, temp_dir, write_scene};
 use fastpt::film::Film;
 use std::path::Path;
 

@@ -3,8 +3,6 @@
 //! roulette and non-finite samples. Each either renders the analytic mean, agrees block by
 //! block with a plain render, or (far from the origin) is refused by a warning.
 
-mod common;
-
 use fastpt::accel::{self, BackendKind, BuildOptions, Coherence, Hit, Mesh, Ray};
 use fastpt::geometry::ErrPoint;
 use fastpt::sampling::square_to_uniform_sphere;
@@ -112,7 +110,7 @@ fn rays_leaving_a_triangle_never_re_hit_it() {
 // Renders
 // ---------------------------------------------------------------------------------------------
 
-use common::{block_means, block_z, furnace_scene, image_mean, render_with, scene_path, temp_dir, z_bound};
+use crate::common::{block_means, block_z, furnace_scene, image_mean, render_with, scene_path, temp_dir, z_bound};
 use fastpt::film::Film;
 use fastpt::integrator::RenderStats;
 use std::path::{Path, PathBuf};
@@ -293,8 +291,8 @@ fn far_from_the_origin_the_image_is_right_or_a_warning_says_why_not() {
     let out = dir.join("out.exr");
     let mut argv: Vec<String> = vec![scene.display().to_string(), "-o".into(), out.display().to_string(), "-q".into(), "--spp".into(), "1".into()];
     argv.extend(flags.into_iter().filter(|f| f != "--spp" && f != "64"));
-    let output = common::fastpt(&argv.iter().map(String::as_str).collect::<Vec<_>>());
-    let err = common::stderr(&output);
+    let output = crate::common::fastpt(&argv.iter().map(String::as_str).collect::<Vec<_>>());
+    let err = crate::common::stderr(&output);
     let lines: Vec<&str> = err.lines().filter(|l| l.contains("f32 precision")).collect();
     assert!(output.status.success(), "{err}");
     assert_eq!(lines.len(), 1, "{err}");
@@ -309,7 +307,7 @@ fn far_from_the_origin_the_image_is_right_or_a_warning_says_why_not() {
 fn grazing_rays_stay_finite_and_gain_nothing() {
     let dir = temp_dir("grazing");
     let obj = "mtllib s.mtl\nusemtl plane\nv -1e4 0 -1e4\nv 1e4 0 -1e4\nv 1e4 0 1e4\nv -1e4 0 1e4\nf 1 3 2\nf 1 4 3\n";
-    let scene = common::write_scene(&dir, obj, Some("newmtl plane\nKd 0.5 0.5 0.5\n"));
+    let scene = crate::common::write_scene(&dir, obj, Some("newmtl plane\nKd 0.5 0.5 0.5\n"));
     // 10⁻³ above it is 10⁻⁷ of its size: there the bvh backend's conservative t bound (pbrt-v4's)
     // drops the hits, so camera rays pass through it, as they would in pbrt-v4.
     let cam = camera([0.0, 1e-2, 0.0], [0.0, 1e-2, 1.0], 10.0, 32);
@@ -426,7 +424,7 @@ fn degenerate_geometry_changes_nothing() {
 #[test]
 fn extreme_materials_and_lights() {
     let glass_sphere = |ior: f64| {
-        let (positions, indices) = common::icosphere(2, 0.5, Vec3A::new(0.05, -0.02, 0.1));
+        let (positions, indices) = crate::common::icosphere(2, 0.5, Vec3A::new(0.05, -0.02, 0.1));
         let mut extra = String::from("usemtl glass\n");
         for p in &positions {
             extra += &format!("v {} {} {}\n", p.x, p.y, p.z);
@@ -493,7 +491,7 @@ fn a_light_of_area_1e_12_renders_as_a_larger_one_of_equal_power() {
                 "mtllib s.mtl\nusemtl floor\nv -2 0 -2\nv 2 0 -2\nv 2 0 2\nv -2 0 2\nf 1 3 2\nf 1 4 3\nusemtl light\nv {a} 1 {a}\nv {b} 1 {a}\nv {a} 1 {b}\nf 5 6 7\n"
             );
             let mtl = format!("newmtl floor\nKd 0.5 0.5 0.5\nnewmtl light\nKd 0 0 0\nKe {le} {le} {le}\n");
-            let scene = common::write_scene(&dir, &obj, Some(&mtl));
+            let scene = crate::common::write_scene(&dir, &obj, Some(&mtl));
             let flags = with(camera([0.0, 2.0, -3.0], [0.0, 0.0, 0.0], 50.0, 32), &["--spp", "64", "--seed", &films.len().to_string()]);
             let (film, stats) = render(kind, &scene, &flags);
             assert_sane("light of area 1e-12", kind, &film, &stats);

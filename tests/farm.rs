@@ -3,9 +3,7 @@
 //! a resumed render, and one resumed after it was killed, too; and every refusal is one line
 //! with exit code 2 and no output.
 
-mod common;
-
-use common::{assert_rejected, fastpt, scene_path, stderr, temp_dir};
+use crate::common::{assert_rejected, fastpt, scene_path, stderr, temp_dir};
 use std::path::{Path, PathBuf};
 
 const SIZE: [&str; 5] = ["--width", "32", "--height", "24", "-q"];

@@ -2,9 +2,7 @@
 //! reflectance, normals are unit and face the camera, depth is the camera ray's exact hit
 //! distance, and a mirror passes on the albedo of what it reflects.
 
-mod common;
-
-use common::{render_bvh, scene_path, temp_dir};
+use crate::common::{render_bvh, scene_path, temp_dir};
 use fastpt::film::{Features, Film};
 use glam::Vec3A;
 use std::path::PathBuf;

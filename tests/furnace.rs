@@ -1,9 +1,7 @@
 //! White furnace: inside a closed box whose walls all emit Le and reflect with albedo ρ, every
 //! pixel's expected value is Le·Σ_{k=0..D} ρ^k, and Le/(1-ρ) for unlimited depth.
 
-mod common;
-
-use common::{furnace_scene, icosphere, image_mean, render_bvh, temp_dir};
+use crate::common::{furnace_scene, icosphere, image_mean, render_bvh, temp_dir};
 use std::fmt::Write as _;
 use std::path::PathBuf;
 

@@ -3,9 +3,7 @@
 //! pixel and per 16×16 block, with thresholds from both images' variances. A wrong Fresnel
 //! term, refraction direction or η² factor moves the sphere, its reflections and its caustic.
 
-mod common;
-
-use common::{reference, render_bvh, scene_path, z_bound, Reference};
+use crate::common::{reference, render_bvh, scene_path, z_bound, Reference};
 use fastpt::film::Film;
 
 /// The standard error of the difference at pixel `i`, channel `c`; zero-variance pixels (the

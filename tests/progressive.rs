@@ -1,9 +1,7 @@
 //! Progressive rendering: a time budget gives the image `--spp` gives at the count it reached,
 //! and the standard-error layer tells the real spread of a pixel's mean.
 
-mod common;
-
-use common::{render_bvh, scene_path, temp_dir};
+use crate::common::{render_bvh, scene_path, temp_dir};
 use fastpt::film::read_layer;
 use std::process::Command;
 

@@ -1,9 +1,7 @@
 //! `--sampler sobol` against `independent` on the Cornell box, both against the Mitsuba
 //! reference: fewer samples for the same error, and no bias.
 
-mod common;
-
-use common::{reference, render_bvh, scene_path};
+use crate::common::{reference, render_bvh, scene_path};
 
 #[test]
 fn sobol_beats_independent_at_equal_spp_without_bias() {

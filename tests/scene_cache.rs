@@ -1,9 +1,7 @@
 //! The scene cache (`--scene-cache`): a hit loads the very scene a parse loads, and a changed
 //! OBJ or MTL, or a damaged entry, is a miss.
 
-mod common;
-
-use common::{fastpt, scene_path, stderr, temp_dir};
+use crate::common::{fastpt, scene_path, stderr, temp_dir};
 use fastpt::scene::{load, load_cached, CacheUse, SceneCache};
 use std::fmt::Write;
 use std::path::{Path, PathBuf};

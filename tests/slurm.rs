@@ -5,9 +5,7 @@
 //! test says so on the terminal (past the test harness's capture) and skips; where it is
 //! installed but the cluster does not come up, the test fails.
 
-mod common;
-
-use common::{scene_path, stderr};
+use crate::common::{scene_path, stderr};
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

@@ -5,8 +5,7 @@ use fastpt::accel::{self, BackendKind, BuildOptions, Coherence, Hit, Mesh, Ray};
 use fastpt::sampling::{square_to_uniform_sphere, Rng};
 use glam::Vec3A;
 
-mod common;
-use common::icosphere;
+use crate::common::icosphere;
 
 /// Every watertight configuration: the bvh backend always, Embree with `--robust`.
 /// Embree's default (Möller–Trumbore) mode is not watertight, and is only reported.

@@ -91,9 +91,12 @@ pub const TRIANGLE: &str = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
 
 /// A scratch directory unique to one test, emptied first. It lives in Cargo's scratch folder
 /// for tests (`target/tmp`), under a name without the process id, so that each run reuses the
-/// last run's folders instead of leaving new ones in the system's temp folder.
+/// last run's folders instead of leaving new ones in the system's temp folder. The name starts
+/// with the calling file's, since every file's tests run side by side in one binary.
+#[track_caller]
 pub fn temp_dir(name: &str) -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("fastpt-test-{name}"));
+    let file = Path::new(std::panic::Location::caller().file()).file_stem().and_then(|s| s.to_str()).unwrap_or("test");
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("fastpt-test-{file}-{name}"));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
