@@ -313,8 +313,8 @@ pub struct Job {
     pub aovs: Vec<Aov>,
     /// `--denoise`, with its quality.
     pub denoise: Option<crate::denoise::DenoiseQuality>,
-    /// Every file the scene was read from (`SceneDesc::sources`).
-    pub sources: Vec<PathBuf>,
+    /// Every file the scene was read from, with its hash (`SceneDesc::sources`).
+    pub sources: Vec<crate::scene::Source>,
 }
 
 /// Resolves the settings and compiles the scene; warnings go to stderr.

@@ -42,7 +42,7 @@ pub struct Plan {
 pub fn image_hash(options: &Options, job: &Job) -> Result<u128, Error> {
     let mut hash = ImageHash::new();
     hash.update(env!("FASTPT_BUILD_ID").as_bytes());
-    hash.update_files(&job.sources)?;
+    hash.update_sources(&job.sources);
     let s = &job.settings;
     let settings = format!(
         "{:?}",
@@ -175,5 +175,29 @@ mod tests {
         for bad in ["16", "5..5", "6..5", "a..4", "-1..4", "0..4294967296"] {
             assert!(parse_samples(bad).is_err(), "{bad}");
         }
+    }
+
+    #[test]
+    fn the_image_hash_is_of_the_bytes_loaded_not_of_the_files_later() {
+        use clap::Parser;
+        let dir = std::env::temp_dir().join(format!("fastpt-shard-hash-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (obj, mtl, toml) = (dir.join("s.obj"), dir.join("s.mtl"), dir.join("s.toml"));
+        std::fs::write(&obj, "mtllib s.mtl\nusemtl w\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+        std::fs::write(&mtl, "newmtl w\nKd 0.5 0.5 0.5\n").unwrap();
+        std::fs::write(&toml, "[camera]\neye = [0.2, 0.2, 2]\nlook-at = [0.2, 0.2, 0]\n").unwrap();
+        let options = crate::cli::Cli::try_parse_from(["fastpt", obj.to_str().unwrap(), "--width", "8", "--height", "8"]).unwrap().render;
+        let hash = |desc: &crate::scene::SceneDesc| image_hash(&options, &crate::cli::prepare(&options, desc).unwrap()).unwrap();
+        let loaded = crate::scene::load(&obj).unwrap();
+        let before = hash(&loaded);
+        for (file, appended) in [(&obj, "# edited\n"), (&mtl, "# edited\n"), (&toml, "# edited\n")] {
+            let text = std::fs::read_to_string(file).unwrap();
+            std::fs::write(file, text.clone() + appended).unwrap();
+            assert_eq!(hash(&loaded), before, "{}: the loaded scene's hash changed with the file", file.display());
+            assert_ne!(hash(&crate::scene::load(&obj).unwrap()), before, "{}: a load of the edited file has the old hash", file.display());
+            std::fs::write(file, text).unwrap();
+        }
+        assert_eq!(hash(&crate::scene::load(&obj).unwrap()), before, "the files restored");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

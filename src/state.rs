@@ -23,9 +23,10 @@
 
 use crate::error::Error;
 use crate::film::{Accumulator, Buffer, ExactSum, PixelSums, SUM_EXPONENT_LIMIT};
+use crate::scene::Source;
 use std::io::Read;
 use std::ops::Range;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use xxhash_rust::xxh3::{xxh3_64, Xxh3Default};
 
 pub const MAGIC: [u8; 8] = *b"FPSTATE\0";
@@ -64,9 +65,9 @@ pub(crate) fn checksum(body: &[u8]) -> u64 {
 
 /// XXH3-128 over fastpt's build id, the contents of every scene file and a description of
 /// the resolved camera, lights and settings: two renders with the same hash, seed and size
-/// draw the same samples, so their states may be merged. Each file is streamed through its
-/// own XXH3-128 (`scene::file_hash`): an FNV-1a over the file read whole took 2.2 s and
-/// 490 MB more for each shard of a 788 MB OBJ.
+/// draw the same samples, so their states may be merged. Each file enters by the XXH3-128 the
+/// loader took of the bytes it read (`scene::Source`): the image hash describes what was
+/// rendered even if a file changes during the render, and a shard reads no file twice.
 pub struct ImageHash(Xxh3Default);
 
 impl ImageHash {
@@ -80,13 +81,11 @@ impl ImageHash {
         self.0.update(bytes);
     }
 
-    /// Adds the contents of each file, by their hash.
-    pub fn update_files(&mut self, files: &[PathBuf]) -> Result<(), Error> {
-        for file in files {
-            let hash = crate::scene::file_hash(file).map_err(|e| Error::at(file, format!("cannot read to hash it: {e}")))?;
-            self.update(&hash.to_le_bytes());
+    /// Adds the contents of each file, by their hash; not their paths.
+    pub fn update_sources(&mut self, sources: &[Source]) {
+        for source in sources {
+            self.update(&source.hash.to_le_bytes());
         }
-        Ok(())
     }
 
     pub fn finish(&self) -> u128 {
@@ -312,31 +311,17 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
     #[test]
-    fn the_image_hash_follows_every_byte_of_the_scene_files_and_their_order() {
-        let dir = std::env::temp_dir().join(format!("fastpt-image-hash-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let file = |name: &str, contents: &[u8]| {
-            let p = dir.join(name);
-            std::fs::write(&p, contents).unwrap();
-            p
-        };
-        // Large enough for the streamed hash to take several pieces.
-        let mut big = vec![7u8; 300_000];
-        let (a, b) = (file("a.obj", &big), file("b.mtl", b"newmtl x"));
-        big[299_999] = 8;
-        let a_edited = file("a-edited.obj", &big);
-        let hash = |files: &[PathBuf]| {
+    fn the_image_hash_follows_each_files_hash_and_their_order_not_their_paths() {
+        let source = |path: &str, hash| Source { path: std::path::PathBuf::from(path), hash };
+        let hash = |sources: &[Source]| {
             let mut h = ImageHash::new();
-            h.update_files(files).unwrap();
+            h.update_sources(sources);
             h.finish()
         };
-        let same_bytes = file("copy.obj", &std::fs::read(&a).unwrap());
-        assert_eq!(hash(&[a.clone(), b.clone()]), hash(&[same_bytes, b.clone()]), "contents, not paths");
-        assert_ne!(hash(&[a.clone(), b.clone()]), hash(&[a_edited, b.clone()]), "the last byte of a file");
+        let (a, b) = (source("a.obj", 1 << 100), source("b.mtl", 7));
+        assert_eq!(hash(&[a.clone(), b.clone()]), hash(&[source("elsewhere/copy.obj", 1 << 100), b.clone()]), "contents, not paths");
+        assert_ne!(hash(&[a.clone(), b.clone()]), hash(&[source("a.obj", (1 << 100) + 1), b.clone()]), "the lowest bit of a hash");
         assert_ne!(hash(&[a.clone(), b.clone()]), hash(&[b.clone(), a.clone()]), "the files' order");
-        let missing = dir.join("missing.mtl");
-        let problem = ImageHash::new().update_files(&[a, missing]).unwrap_err().to_string();
-        assert!(problem.contains("missing.mtl") && problem.contains("cannot read to hash it"), "{problem}");
-        std::fs::remove_dir_all(&dir).unwrap();
+        assert_ne!(hash(std::slice::from_ref(&a)), hash(&[a, b]), "a file more");
     }
 }

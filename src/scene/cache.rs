@@ -48,9 +48,10 @@ pub struct SceneCache {
     pub max_bytes: u64,
 }
 
-/// An MTL the OBJ named, and the hash of its contents.
-#[derive(Clone, Debug, PartialEq)]
-pub struct MtlSource {
+/// A file a scene was read from (an MTL, in an entry), and the `content_hash` of the bytes
+/// read.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Source {
     pub path: PathBuf,
     pub hash: u128,
 }
@@ -60,7 +61,7 @@ pub struct MtlSource {
 pub struct Entry {
     pub geometry: Geometry,
     /// In the order the OBJ named them.
-    pub mtls: Vec<MtlSource>,
+    pub mtls: Vec<Source>,
 }
 
 /// What the cache did for one load.
@@ -117,11 +118,11 @@ impl SceneCache {
         self.dir.join(format!("{:016x}.fpsc", xxh3_64(absolute.as_os_str().as_bytes())))
     }
 
-    /// The entry for the OBJ at `obj_path`, if there is a valid one and the OBJ hash it
-    /// recorded is what `obj_hash` computes (`None`: no entry). The caller checks its MTLs'
+    /// The entry for the OBJ at `obj_path`, with the OBJ's hash, if there is a valid one and
+    /// the OBJ hash it recorded is what `obj_hash` computes (`None`: no entry). The caller checks its MTLs'
     /// hashes as it reads them. Hashing the OBJ and reading the entry run side by side: on a
     /// hit each reads a file of tens or hundreds of MB.
-    pub fn get(&self, obj_path: &Path, obj_hash: impl FnOnce() -> Option<u128> + Send) -> Option<Entry> {
+    pub fn get(&self, obj_path: &Path, obj_hash: impl FnOnce() -> Option<u128> + Send) -> Option<(Entry, u128)> {
         let read = || {
             let file = File::open(self.entry_path(obj_path)).ok()?;
             let len = file.metadata().ok()?.len();
@@ -139,7 +140,7 @@ impl SceneCache {
             (Some(obj_hash), Some((entry, hash))) if hash == obj_hash => {
                 // A hit marks the entry used, for `evict`; failing to is harmless.
                 let _ = File::options().write(true).open(self.entry_path(obj_path)).and_then(|f| f.set_modified(SystemTime::now()));
-                Some(entry)
+                Some((entry, obj_hash))
             }
             _ => None,
         }
@@ -147,7 +148,7 @@ impl SceneCache {
 
     /// Writes the entry for the OBJ at `obj_path` atomically: a reader sees the old entry, the
     /// new one or none, never part of one.
-    pub fn put(&self, obj_path: &Path, obj_hash: u128, geometry: &Geometry, mtls: &[MtlSource]) -> Result<(), String> {
+    pub fn put(&self, obj_path: &Path, obj_hash: u128, geometry: &Geometry, mtls: &[Source]) -> Result<(), String> {
         let path = self.entry_path(obj_path);
         std::fs::create_dir_all(&self.dir).map_err(|e| format!("{}: {e}", self.dir.display()))?;
         let temporary = path.with_extension(format!("fpsc.{}.tmp", std::process::id()));
@@ -259,7 +260,7 @@ fn words<const N: usize, const B: usize>(values: [u32; N]) -> [u8; B] {
     floats(values.map(f32::from_bits))
 }
 
-fn encode(out: impl Write, obj_hash: u128, geometry: &Geometry, mtls: &[MtlSource]) -> std::io::Result<()> {
+fn encode(out: impl Write, obj_hash: u128, geometry: &Geometry, mtls: &[Source]) -> std::io::Result<()> {
     let mut w = Writer { inner: out, hasher: Xxh3Default::new() };
     w.put(MAGIC)?;
     w.put(&FORMAT.to_le_bytes())?;
@@ -302,9 +303,8 @@ fn decode(input: impl Read, len: u64) -> Option<(Entry, u128)> {
         return None;
     }
     let obj_hash = r.u128()?;
-    let mtls = (0..r.u64()?)
-        .map(|_| Some(MtlSource { path: PathBuf::from(OsString::from_vec(r.bytes()?)), hash: r.u128()? }))
-        .collect::<Option<Vec<_>>>()?;
+    let mtls =
+        (0..r.u64()?).map(|_| Some(Source { path: PathBuf::from(OsString::from_vec(r.bytes()?)), hash: r.u128()? })).collect::<Option<Vec<_>>>()?;
     let positions = r.records(|b: &[u8; 12]| Vec3A::from_array(read_floats(b)))?;
     let normals = r.optional(|b: &[u8; 12]| Vec3A::from_array(read_floats(b)))?;
     let uvs = r.optional(|b: &[u8; 8]| Vec2::from_array(read_floats(b)))?;
@@ -416,7 +416,7 @@ mod tests {
                 triangle_material: vec![2, 0, u32::MAX - 1],
                 duplicates: vec![1],
             },
-            mtls: vec![MtlSource { path: PathBuf::from("a/b c.mtl"), hash: 7 }, MtlSource { path: PathBuf::from("d.mtl"), hash: u128::MAX }],
+            mtls: vec![Source { path: PathBuf::from("a/b c.mtl"), hash: 7 }, Source { path: PathBuf::from("d.mtl"), hash: u128::MAX }],
         }
     }
 
@@ -509,7 +509,7 @@ mod tests {
         assert_eq!(cache.get(obj, || Some(42)), None, "an empty cache");
         let put = |hash, e: &Entry| cache.put(obj, hash, &e.geometry, &e.mtls).unwrap();
         put(42, &entry());
-        assert_eq!(cache.get(obj, || Some(42)), Some(entry()));
+        assert_eq!(cache.get(obj, || Some(42)), Some((entry(), 42)));
         assert_eq!(cache.get(obj, || Some(43)), None, "the OBJ changed");
         assert_eq!(cache.get(obj, || None), None, "the OBJ unreadable");
         assert_eq!(cache.get(Path::new("scenes/y.obj"), || Some(42)), None, "another OBJ path");
@@ -517,7 +517,7 @@ mod tests {
         let mut changed = entry();
         changed.geometry.duplicates.clear();
         put(43, &changed);
-        assert_eq!(cache.get(obj, || Some(43)), Some(changed));
+        assert_eq!(cache.get(obj, || Some(43)), Some((changed, 43)));
         assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
         std::fs::remove_dir_all(&dir).unwrap();
     }

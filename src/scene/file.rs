@@ -140,8 +140,10 @@ fn all_finite(vectors: &[[f32; 3]]) -> bool {
 }
 
 impl SceneFile {
-    pub fn read(path: &Path) -> Result<SceneFile, Error> {
+    /// The scene file at `path`, and the `content_hash` of the text read.
+    pub fn read(path: &Path) -> Result<(SceneFile, u128), Error> {
         let text = super::read_text(path).map_err(|e| Error::at(path, format!("cannot read scene file: {e}")))?;
+        let hash = super::cache::content_hash(text.as_bytes());
         let file: SceneFile = toml::from_str(&text).map_err(|e| {
             let what = e.message().to_string();
             let mut line = e.span().map(|s| text[..s.start].lines().count().max(1));
@@ -184,6 +186,6 @@ impl SceneFile {
         if file.dir_light.iter().any(|l| l.validated().is_none()) {
             return Err(Error::at(path, "bad directional light: needs a non-zero direction and irradiance ≥ 0"));
         }
-        Ok(file)
+        Ok((file, hash))
     }
 }

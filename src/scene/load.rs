@@ -1,6 +1,6 @@
 //! OBJ + MTL (+ sidecar `.toml`) to a validated `SceneDesc`. Every error names its file.
 
-use super::cache::{self, CacheUse, Entry, MtlSource, SceneCache};
+use super::cache::{self, CacheUse, Entry, SceneCache, Source};
 use super::file::SceneFile;
 use super::mtl;
 use crate::error::Error;
@@ -119,8 +119,8 @@ pub struct SceneDesc {
     /// Where `file` came from; `None` when there was no scene file.
     pub file_path: Option<PathBuf>,
     /// Every file the scene was read from, in the order read: the scene file, the OBJ, its
-    /// MTLs and textures (render states hash their contents).
-    pub sources: Vec<PathBuf>,
+    /// MTLs and textures, each with the hash of what was read (render states' image hash).
+    pub sources: Vec<Source>,
 }
 
 /// Loads `path`: an OBJ (with `<name>.toml` beside it if present) or a `.toml` naming its OBJ.
@@ -131,30 +131,32 @@ pub fn load(path: &Path) -> Result<SceneDesc, Error> {
 /// `load`, taking a large OBJ's parsed meshes from `cache` when its entry is valid (and
 /// writing the entry when it is not): the same `SceneDesc` either way.
 pub fn load_cached(path: &Path, cache: Option<&SceneCache>) -> Result<(SceneDesc, CacheUse), Error> {
-    let (obj_path, file, file_path) = if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) {
-        let file = SceneFile::read(path)?;
+    let (obj_path, file, file_source) = if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) {
+        let (file, hash) = SceneFile::read(path)?;
         let obj = file.obj.clone().ok_or_else(|| Error::at(path, "missing `obj = \"<file>.obj\"`"))?;
-        (path.parent().unwrap_or(Path::new("")).join(obj), file, Some(path.to_path_buf()))
+        (path.parent().unwrap_or(Path::new("")).join(obj), file, Some(Source { path: path.to_path_buf(), hash }))
     } else {
         let sidecar = path.with_extension("toml");
         if sidecar.is_file() {
-            (path.to_path_buf(), SceneFile::read(&sidecar)?, Some(sidecar))
+            let (file, hash) = SceneFile::read(&sidecar)?;
+            (path.to_path_buf(), file, Some(Source { path: sidecar, hash }))
         } else {
             (path.to_path_buf(), SceneFile::default(), None)
         }
     };
-    load_obj(&obj_path, file, file_path, cache)
+    load_obj(&obj_path, file, file_source, cache)
 }
 
-fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>, cache: Option<&SceneCache>) -> Result<(SceneDesc, CacheUse), Error> {
+fn load_obj(obj_path: &Path, file: SceneFile, file_source: Option<Source>, cache: Option<&SceneCache>) -> Result<(SceneDesc, CacheUse), Error> {
     let dir = obj_path.parent().unwrap_or(Path::new("")).to_path_buf();
-    let mut sources: Vec<PathBuf> = file_path.iter().cloned().chain([obj_path.to_path_buf()]).collect();
+    let file_path = file_source.as_ref().map(|s| s.path.clone());
+    let mut sources: Vec<Source> = file_source.into_iter().collect();
     let cache = cache.filter(|c| std::fs::metadata(obj_path).is_ok_and(|m| m.is_file() && c.covers(m.len())));
     // A hit hashes the OBJ as it reads it, never holding its text: the text is three times the
     // entry, and its freed pages would stay in the heap.
     let hit = cache.and_then(|c| cached(c, obj_path));
-    let (loaded, materials, mtls, put) = match hit {
-        Some((entry, materials)) => (Loaded::Cached(entry.geometry), Ok(materials), entry.mtls, None),
+    let (loaded, materials, mtls, obj_hash, put) = match hit {
+        Some((entry, obj_hash, materials)) => (Loaded::Cached(entry.geometry), Ok(materials), entry.mtls, obj_hash, None),
         None => {
             let text = super::read_text(obj_path).map_err(|e| Error::at(obj_path, format!("cannot read OBJ: {e}")))?;
             // The check and tobj's parse each read the whole text, so they run side by side
@@ -163,12 +165,16 @@ fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>, cache:
             let (checked, loaded) = rayon::join(|| check_obj(obj_path, &text), || parse_obj(obj_path, &text, &dir));
             checked?;
             let (meshes, materials, mtls) = loaded?;
-            // The hash of the text parsed, in case the file changed since the cache looked.
-            (Loaded::Parsed(meshes), materials, mtls, cache.map(|c| (c, cache::content_hash(text.as_bytes()))))
+            // The hash of the text parsed, in case the file changed since the cache looked: the
+            // cache's key and the image hash of render states (0.04 s of a 10⁷-triangle parse's
+            // 9 s, and one read of the file fewer for every farm shard of a small OBJ).
+            let obj_hash = cache::content_hash(text.as_bytes());
+            (Loaded::Parsed(meshes), materials, mtls, obj_hash, cache)
         }
     };
     let materials = materials.map_err(|e| Error::at(obj_path, format!("bad material library: {e}")))?;
-    sources.extend(mtls.iter().map(|m| m.path.clone()));
+    sources.push(Source { path: obj_path.to_path_buf(), hash: obj_hash });
+    sources.extend(mtls.iter().cloned());
     let materials = materials
         .into_iter()
         .map(|m| {
@@ -176,7 +182,8 @@ fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>, cache:
                 Some(name) => {
                     let path = dir.join(name);
                     let texture = ImageTexture::load(&path)?;
-                    sources.push(path);
+                    let hash = cache::file_hash(&path).map_err(|e| Error::at(&path, format!("cannot read texture: {e}")))?;
+                    sources.push(Source { path, hash });
                     Some(Arc::new(texture))
                 }
                 None => None,
@@ -193,7 +200,7 @@ fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>, cache:
         return Err(Error::at(obj_path, "no faces to render"));
     }
     let cache_use = match put {
-        Some((cache, hash)) => match cache.put(obj_path, hash, &geometry, &mtls) {
+        Some(cache) => match cache.put(obj_path, obj_hash, &geometry, &mtls) {
             Ok(()) => CacheUse::Written,
             Err(e) => CacheUse::WriteFailed(e),
         },
@@ -203,10 +210,11 @@ fn load_obj(obj_path: &Path, file: SceneFile, file_path: Option<PathBuf>, cache:
     Ok((SceneDesc { obj_path: obj_path.to_path_buf(), geometry, materials, file, file_path, sources }, cache_use))
 }
 
-/// The valid cache entry of the OBJ at `obj_path` for its current contents, and its MTLs'
-/// materials, read afresh (they are small) once each is found to have its recorded hash.
-fn cached(cache: &SceneCache, obj_path: &Path) -> Option<(Entry, Vec<tobj::Material>)> {
-    let entry = cache.get(obj_path, || cache::file_hash(obj_path).ok())?;
+/// The valid cache entry of the OBJ at `obj_path` for its current contents, the OBJ's hash,
+/// and its MTLs' materials, read afresh (they are small) once each is found to have its
+/// recorded hash.
+fn cached(cache: &SceneCache, obj_path: &Path) -> Option<(Entry, u128, Vec<tobj::Material>)> {
+    let (entry, obj_hash) = cache.get(obj_path, || cache::file_hash(obj_path).ok())?;
     let mut materials = Vec::new();
     for mtl in &entry.mtls {
         let text = super::read_text(&mtl.path).ok()?;
@@ -219,23 +227,23 @@ fn cached(cache: &SceneCache, obj_path: &Path) -> Option<(Entry, Vec<tobj::Mater
     // The default material's index is the material count.
     let g = &entry.geometry;
     (g.triangle_material.iter().all(|&m| m as usize <= materials.len()) && g.uvs.is_some() == materials.iter().any(|m| m.diffuse_texture.is_some()))
-        .then_some((entry, materials))
+        .then_some((entry, obj_hash, materials))
 }
 
 /// The meshes, the material libraries' results and the libraries read, in order.
-type Parsed = (Vec<ObjMesh>, Result<Vec<tobj::Material>, tobj::LoadError>, Vec<MtlSource>);
+type Parsed = (Vec<ObjMesh>, Result<Vec<tobj::Material>, tobj::LoadError>, Vec<Source>);
 
 /// tobj's parse of `text`, its material libraries read from `dir` through `mtl::parse`.
 fn parse_obj(obj_path: &Path, text: &str, dir: &Path) -> Result<Parsed, Error> {
     let mtl_error: RefCell<Option<Error>> = RefCell::new(None);
-    let mtls: RefCell<Vec<MtlSource>> = RefCell::new(Vec::new());
+    let mtls: RefCell<Vec<Source>> = RefCell::new(Vec::new());
     let options = tobj::LoadOptions { single_index: true, triangulate: true, ignore_points: true, ignore_lines: true };
     let loaded = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         tobj::load_obj_buf(&mut text.as_bytes(), &options, |name| {
             let path = dir.join(name);
             let result = super::read_text(&path)
                 .map_err(|e| Error::at(&path, format!("cannot read MTL (named by {}): {e}", obj_path.display())))
-                .inspect(|t| mtls.borrow_mut().push(MtlSource { path: path.clone(), hash: cache::content_hash(t.as_bytes()) }))
+                .inspect(|t| mtls.borrow_mut().push(Source { path: path.clone(), hash: cache::content_hash(t.as_bytes()) }))
                 .and_then(|t| mtl::parse(&path, &t));
             match result {
                 Ok(materials) => mtl::as_tobj(materials),
