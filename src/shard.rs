@@ -39,7 +39,7 @@ pub struct Plan {
 /// of its scene files and everything the options set
 /// that changes the image, except the size and seed (which states keep apart, so a mismatch
 /// can be named) and the sample counts, threads and outputs (which do not change it).
-pub fn image_hash(options: &Options, job: &Job) -> Result<u128, Error> {
+pub fn image_hash(options: &Options, job: &Job) -> u128 {
     let mut hash = ImageHash::new();
     hash.update(env!("FASTPT_BUILD_ID").as_bytes());
     hash.update_sources(&job.sources);
@@ -52,7 +52,7 @@ pub fn image_hash(options: &Options, job: &Job) -> Result<u128, Error> {
     for part in [format!("{:?}", job.camera), settings, lights] {
         hash.update(part.as_bytes());
     }
-    Ok(hash.finish())
+    hash.finish()
 }
 
 /// The plan for `options`, or `None` for an ordinary render. Sets `job.settings.spp` to the
@@ -90,7 +90,7 @@ pub fn plan(options: &Options, job: &mut Job) -> Result<Option<Plan>, Error> {
     }
     let (w, h) = (job.camera.width, job.camera.height);
     let exponent = job.scene.lights.sum_exponent();
-    let header = Header { width: w, height: h, samples: 0..0, seed: job.settings.seed, hash: image_hash(options, job)?, exponent };
+    let header = Header { width: w, height: h, samples: 0..0, seed: job.settings.seed, hash: image_hash(options, job), exponent };
     let film = match (&options.samples, &options.resume) {
         (Some(samples), _) => {
             job.settings.spp = samples.len() as u32;
@@ -187,7 +187,7 @@ mod tests {
         std::fs::write(&mtl, "newmtl w\nKd 0.5 0.5 0.5\n").unwrap();
         std::fs::write(&toml, "[camera]\neye = [0.2, 0.2, 2]\nlook-at = [0.2, 0.2, 0]\n").unwrap();
         let options = crate::cli::Cli::try_parse_from(["fastpt", obj.to_str().unwrap(), "--width", "8", "--height", "8"]).unwrap().render;
-        let hash = |desc: &crate::scene::SceneDesc| image_hash(&options, &crate::cli::prepare(&options, desc).unwrap()).unwrap();
+        let hash = |desc: &crate::scene::SceneDesc| image_hash(&options, &crate::cli::prepare(&options, desc).unwrap());
         let loaded = crate::scene::load(&obj).unwrap();
         let before = hash(&loaded);
         for (file, appended) in [(&obj, "# edited\n"), (&mtl, "# edited\n"), (&toml, "# edited\n")] {
