@@ -75,15 +75,23 @@ pub struct ImageTexture {
 }
 
 impl ImageTexture {
-    pub fn load(path: &Path) -> Result<ImageTexture, Error> {
+    /// The texture at `path` and the content hash (`scene::content_hash`) of the bytes it was
+    /// decoded from. The file is read once, so the hash is of what was rendered even if the
+    /// file changes while it loads.
+    pub fn load(path: &Path) -> Result<(ImageTexture, u128), Error> {
         let cannot_read = |e: image::ImageError| match e {
             image::ImageError::Limits(_) => {
                 Error::at(path, format!("texture too large: decoding it needs more than {} MiB", MAX_TEXTURE_BYTES >> 20))
             }
             e => Error::at(path, format!("cannot read texture: {e}")),
         };
-        crate::scene::check_regular_file(path).map_err(|e| Error::at(path, format!("cannot read texture: {e}")))?;
-        let mut reader = image::ImageReader::open(path).map_err(|e| cannot_read(e.into()))?;
+        let bytes = read_texture_file(path)?;
+        let hash = crate::scene::content_hash(&bytes);
+        let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes));
+        // As `ImageReader::open` does: the format is the extension's.
+        if let Ok(format) = image::ImageFormat::from_path(path) {
+            reader.set_format(format);
+        }
         // The decoder checks the header's size against the limit before allocating, so a
         // header claiming 10⁶×10⁶ pixels costs nothing.
         let mut limits = image::Limits::default();
@@ -97,7 +105,7 @@ impl ImageTexture {
         }
         let lut: Vec<f32> = (0..256).map(|i| srgb_to_linear(i as f32 / 255.0)).collect();
         let texels = rgb.pixels().map(|p| Vec3A::new(lut[p[0] as usize], lut[p[1] as usize], lut[p[2] as usize])).collect();
-        Ok(ImageTexture { width, height, texels })
+        Ok((ImageTexture { width, height, texels }, hash))
     }
 
     #[cfg(test)]
@@ -118,6 +126,27 @@ impl ImageTexture {
         let at = |x: usize, y: usize| self.texels[y * self.width + x];
         (at(xa, ya) * (1.0 - fx) + at(xb, ya) * fx) * (1.0 - fy) + (at(xa, yb) * (1.0 - fx) + at(xb, yb) * fx) * fy
     }
+}
+
+/// The bytes of the texture file at `path`, a regular file of at most `MAX_TEXTURE_BYTES`: a
+/// compressed image is smaller than its texels, so a larger file could not decode within the
+/// limit anyway, and it is refused before it is read into memory.
+fn read_texture_file(path: &Path) -> Result<Vec<u8>, Error> {
+    use std::io::Read;
+    let cannot_read = |e: String| Error::at(path, format!("cannot read texture: {e}"));
+    crate::scene::check_regular_file(path).map_err(cannot_read)?;
+    let too_large = || Error::at(path, format!("texture too large: the file is over {} MiB", MAX_TEXTURE_BYTES >> 20));
+    let file = std::fs::File::open(path).map_err(|e| cannot_read(e.to_string()))?;
+    if file.metadata().map_err(|e| cannot_read(e.to_string()))?.len() > MAX_TEXTURE_BYTES {
+        return Err(too_large());
+    }
+    // Bounded again while reading, for a file that grows after the size was read.
+    let mut bytes = Vec::new();
+    file.take(MAX_TEXTURE_BYTES + 1).read_to_end(&mut bytes).map_err(|e| cannot_read(e.to_string()))?;
+    if bytes.len() as u64 > MAX_TEXTURE_BYTES {
+        return Err(too_large());
+    }
+    Ok(bytes)
 }
 
 pub fn srgb_to_linear(v: f32) -> f32 {

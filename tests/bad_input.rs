@@ -123,6 +123,11 @@ fn bad_textures_are_refused_without_allocating() {
         std::fs::write(&texture, bytes).unwrap();
         assert_render_rejected(&scene, &out, &[], needles);
     }
+    // A file over the limit is refused before it is read: this one is sparse, a valid PNG
+    // followed by 512 MiB of holes, so reading it whole would take the memory it must not.
+    std::fs::write(&texture, &good).unwrap();
+    std::fs::OpenOptions::new().write(true).open(&texture).unwrap().set_len((512 << 20) + 1).unwrap();
+    assert_render_rejected(&scene, &out, &[], &["tex.png", "texture too large: the file is over 512 MiB"]);
     // The same scene with the good texture renders, so the cases above fail for their bytes.
     std::fs::write(&texture, &good).unwrap();
     let run = fastpt(&[&[scene.to_str().unwrap(), "-o", out.to_str().unwrap(), "-q"], &SMALL[..]].concat());

@@ -181,8 +181,7 @@ fn load_obj(obj_path: &Path, file: SceneFile, file_source: Option<Source>, cache
             let diffuse_texture = match &m.diffuse_texture {
                 Some(name) => {
                     let path = dir.join(name);
-                    let texture = ImageTexture::load(&path)?;
-                    let hash = cache::file_hash(&path).map_err(|e| Error::at(&path, format!("cannot read texture: {e}")))?;
+                    let (texture, hash) = ImageTexture::load(&path)?;
                     sources.push(Source { path, hash });
                     Some(Arc::new(texture))
                 }

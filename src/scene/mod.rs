@@ -6,6 +6,7 @@ mod file;
 mod load;
 mod mtl;
 
+pub(crate) use cache::content_hash;
 pub use cache::{CacheUse, SceneCache, Source};
 pub use file::{default_cone_delta, CameraFile, DirLight, PointLight, RenderFile, SceneFile, SpotLight};
 pub use load::{load, load_cached, Geometry, MaterialDesc, SceneDesc};
