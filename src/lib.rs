@@ -30,7 +30,10 @@ pub mod shard;
 pub mod simd;
 pub mod ssim;
 pub mod state;
-// Statistical test support: for this crate's tests and, through the `testing` feature that
-// the dev-dependency on itself turns on, for tests/. Not part of the product's API.
-#[cfg(any(test, feature = "testing"))]
+// Test support, not part of the product's API. The statistics, for the unit tests (tests/
+// compile the file in themselves); the fuzz targets' entry points, for the unit test that
+// replays the corpus and, through the `fuzz` feature, for the cargo-fuzz crate.
+#[cfg(any(test, feature = "fuzz"))]
+pub mod fuzz;
+#[cfg(test)]
 pub mod testing;

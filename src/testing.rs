@@ -1,4 +1,6 @@
-//! Statistical test helpers shared by the test suites.
+//! Statistical test helpers shared by the test suites: this crate's unit tests, and tests/,
+//! which compile this file in as a module of their own (`tests/common`), so that it needs
+//! nothing of the crate and the crate ships none of it.
 //!
 //! * Special functions: `ln_gamma`, regularized incomplete gamma, `erfc`,
 //!   normal CDF and the χ² survival function.
@@ -17,8 +19,6 @@
 //! let report = SphericalChi2::default().run(|u| Some(sample_dir(u)), |d| pdf(d) as f64);
 //! assert!(report.passed, "{report}");
 //! ```
-
-pub mod fuzz;
 
 use glam::{Vec2, Vec3A};
 use std::f64::consts::{PI, SQRT_2};

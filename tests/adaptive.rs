@@ -6,10 +6,10 @@
 //!   standard errors, and so do the means of every 32×32 block (Šidák-corrected for the
 //!   number of blocks, so that the whole test has a 1% false-alarm rate).
 
+use crate::common::testing::{sidak_alpha, two_sided_p_value};
 use crate::common::{reference, render_with, scene_path, Reference};
 use fastpt::accel::BackendKind;
 use fastpt::film::Film;
-use fastpt::testing::{sidak_alpha, two_sided_p_value};
 use glam::Vec3A;
 
 /// The standard error of `film` and the reference together at pixel `i`, channel `c`. Both

@@ -2,9 +2,9 @@
 //! ρ/π · I cos θ / r² (point), with the smooth cone falloff (spot), and ρ/π · E cos θ
 //! (directional), within the estimator's error.
 
+use crate::common::testing::{pixel_p_value, sidak_alpha};
 use crate::common::{render_bvh, temp_dir};
 use fastpt::camera::{Camera, CameraDesc};
-use fastpt::testing::{pixel_p_value, sidak_alpha};
 use glam::Vec3A;
 use std::f64::consts::PI;
 

@@ -3,10 +3,10 @@
 //! roulette and non-finite samples. Each either renders the analytic mean, agrees block by
 //! block with a plain render, or (far from the origin) is refused by a warning.
 
+use crate::common::testing::Pcg32;
 use fastpt::accel::{self, BackendKind, BuildOptions, Coherence, Hit, Mesh, Ray};
 use fastpt::geometry::ErrPoint;
 use fastpt::sampling::square_to_uniform_sphere;
-use fastpt::testing::Pcg32;
 use glam::Vec3A;
 
 fn backends() -> Vec<BackendKind> {

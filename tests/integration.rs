@@ -20,7 +20,6 @@ mod extremes;
 mod farm;
 mod features;
 mod furnace;
-mod fuzz_corpus;
 mod glass_reference;
 mod light_sampling;
 mod progressive;

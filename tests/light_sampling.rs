@@ -2,9 +2,9 @@
 //! produces against `pdf_triangle`/`pdf_environment` (the seed's luminairePDF), and the
 //! selection frequencies against `pmf`.
 
+use crate::common::testing::{chi2_discrete, Pcg32, SphericalChi2};
 use fastpt::accel::triangle::WatertightRay;
 use fastpt::light::{Light, LightCollection, LightSelect};
-use fastpt::testing::{chi2_discrete, Pcg32, SphericalChi2};
 use glam::Vec3A;
 
 fn triangle(tri: u32, p: [Vec3A; 3], radiance: f32) -> Light {

@@ -1,4 +1,4 @@
-//! OBJ + MTL + texture, split at `fastpt::testing::fuzz::SEPARATOR`, loaded into a compiled
+//! OBJ + MTL + texture, split at `fastpt::fuzz::SEPARATOR`, loaded into a compiled
 //! scene and rendered at 4×4.
 #![no_main]
 
@@ -14,5 +14,5 @@ static DIR: LazyLock<PathBuf> = LazyLock::new(|| {
 });
 
 fuzz_target!(|data: &[u8]| {
-    let _ = fastpt::testing::fuzz::obj_mtl(&DIR, data);
+    let _ = fastpt::fuzz::obj_mtl(&DIR, data);
 });

@@ -14,5 +14,5 @@ static DIR: LazyLock<PathBuf> = LazyLock::new(|| {
 });
 
 fuzz_target!(|data: &[u8]| {
-    let _ = fastpt::testing::fuzz::render_state(&DIR, data);
+    let _ = fastpt::fuzz::render_state(&DIR, data);
 });

@@ -14,5 +14,5 @@ static DIR: LazyLock<PathBuf> = LazyLock::new(|| {
 });
 
 fuzz_target!(|data: &[u8]| {
-    let _ = fastpt::testing::fuzz::scene_file(&DIR, data);
+    let _ = fastpt::fuzz::scene_file(&DIR, data);
 });

@@ -11,6 +11,12 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+/// The statistical test helpers, compiled from the crate's source into this test binary, so
+/// that the crate needs no feature (and no dev-dependency on itself) to lend them. Their own
+/// unit tests run here too, against this copy; they take half a second.
+#[path = "../../src/testing.rs"]
+pub mod testing;
+
 pub fn scene_path(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(rel)
 }
@@ -234,12 +240,12 @@ pub fn block_z(a: &Film, b: &Film, block: u32, alpha: f64) -> (f64, f64) {
 
 /// The |z| a two-sided test at family-wise level `alpha` over `tests` tests needs (Šidák).
 pub fn z_bound(alpha: f64, tests: usize) -> f64 {
-    let per_test = fastpt::testing::sidak_alpha(alpha, tests);
+    let per_test = testing::sidak_alpha(alpha, tests);
     // Bisection on the two-sided p-value, which falls as |z| grows.
     let (mut lo, mut hi) = (0.0, 40.0);
     for _ in 0..100 {
         let mid = 0.5 * (lo + hi);
-        if fastpt::testing::two_sided_p_value(mid) > per_test {
+        if testing::two_sided_p_value(mid) > per_test {
             lo = mid
         } else {
             hi = mid

@@ -1,5 +1,6 @@
-//! The fuzzing entry points, shared by the cargo-fuzz targets (`fuzz/`) and the corpus replay
-//! (`tests/fuzz_corpus.rs`), so that what the fuzzer found is replayed through the same code.
+//! The fuzzing entry points, shared by the cargo-fuzz targets (`fuzz/`) and the replay of the
+//! committed corpus (`tests/fuzz_corpus/`, below), so that what the fuzzer found is replayed
+//! through the same code.
 //! Each takes the fuzzer's bytes and writes them as files into `dir`. Scene files go through
 //! the CLI's own path: load, prepare (check and compile), build the BVH and render a 4×4 image
 //! at one sample per pixel; render states through `fastpt merge`'s. Any error is a pass; only
@@ -102,4 +103,56 @@ fn run(scene: &Path) -> Result<(), Error> {
     let backend = accel::build(BackendKind::Bvh, &job.scene.mesh(), BuildOptions::default())?;
     crate::integrator::render(&job.scene, &job.camera, backend.as_ref(), &job.settings, &|_| {})?;
     Ok(())
+}
+
+/// Replays the committed corpus (`tests/fuzz_corpus/<target>/`, minimized with `cargo fuzz
+/// cmin`) through the entry points: every input may be refused, none may panic. CI replays;
+/// it never fuzzes (README, "Fuzzing").
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::PathBuf;
+
+    type Target = fn(&Path, &[u8]) -> Result<(), Error>;
+
+    /// The inputs of `target` that panicked, by file name; also checks the corpus is there.
+    fn replay(target: &str, run: Target) -> Vec<String> {
+        let corpus = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fuzz_corpus").join(target);
+        let mut inputs: Vec<PathBuf> = std::fs::read_dir(&corpus).expect("the committed corpus").map(|e| e.unwrap().path()).collect();
+        inputs.sort();
+        assert!(inputs.len() >= 10, "{}: only {} inputs", corpus.display(), inputs.len());
+        let dir = std::env::temp_dir().join(format!("fastpt-fuzz-{target}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let (mut refused, mut panicked) = (0, Vec::new());
+        for input in &inputs {
+            let bytes = std::fs::read(input).unwrap();
+            match std::panic::catch_unwind(|| run(&dir, &bytes)) {
+                Ok(Ok(())) => {}
+                Ok(Err(_)) => refused += 1,
+                Err(_) => panicked.push(input.file_name().unwrap().to_string_lossy().into_owned()),
+            }
+        }
+        println!("{target}: {} inputs, {refused} refused, {} panicked", inputs.len(), panicked.len());
+        std::fs::remove_dir_all(&dir).unwrap();
+        panicked
+    }
+
+    #[test]
+    fn obj_mtl_corpus_never_panics() {
+        let panicked = replay("obj_mtl", obj_mtl);
+        assert!(panicked.is_empty(), "panicked: {panicked:?}");
+    }
+
+    #[test]
+    fn scene_file_corpus_never_panics() {
+        let panicked = replay("scene_file", scene_file);
+        assert!(panicked.is_empty(), "panicked: {panicked:?}");
+    }
+
+    #[test]
+    fn render_state_corpus_never_panics() {
+        let panicked = replay("render_state", render_state);
+        assert!(panicked.is_empty(), "panicked: {panicked:?}");
+    }
 }
