@@ -79,11 +79,11 @@ impl ImageTexture {
     /// decoded from. The file is read once, so the hash is of what was rendered even if the
     /// file changes while it loads.
     pub fn load(path: &Path) -> Result<(ImageTexture, u128), Error> {
-        let cannot_read = |e: image::ImageError| match e {
+        let decode_error = |e: image::ImageError| match e {
             image::ImageError::Limits(_) => {
                 Error::at(path, format!("texture too large: decoding it needs more than {} MiB", MAX_TEXTURE_BYTES >> 20))
             }
-            e => Error::at(path, format!("cannot read texture: {e}")),
+            e => cannot_read(path, e),
         };
         let bytes = read_texture_file(path)?;
         let hash = crate::scene::content_hash(&bytes);
@@ -97,7 +97,7 @@ impl ImageTexture {
         let mut limits = image::Limits::default();
         limits.max_alloc = Some(MAX_TEXTURE_BYTES);
         reader.limits(limits);
-        let image = reader.decode().map_err(cannot_read)?;
+        let image = reader.decode().map_err(decode_error)?;
         let rgb = image.to_rgb8();
         let (width, height) = (rgb.width() as usize, rgb.height() as usize);
         if width == 0 || height == 0 {
@@ -128,21 +128,24 @@ impl ImageTexture {
     }
 }
 
-/// The bytes of the texture file at `path`, a regular file of at most `MAX_TEXTURE_BYTES`: a
-/// compressed image is smaller than its texels, so a larger file could not decode within the
-/// limit anyway, and it is refused before it is read into memory.
+fn cannot_read(path: &Path, e: impl std::fmt::Display) -> Error {
+    Error::at(path, format!("cannot read texture: {e}"))
+}
+
+/// The bytes of the texture file at `path`, a regular file of at most `MAX_TEXTURE_BYTES`,
+/// refused from its size before it is read into memory. An image file is rarely larger than
+/// its decoded pixels, so the bound refuses almost nothing that the decode limit would take.
 fn read_texture_file(path: &Path) -> Result<Vec<u8>, Error> {
     use std::io::Read;
-    let cannot_read = |e: String| Error::at(path, format!("cannot read texture: {e}"));
-    crate::scene::check_regular_file(path).map_err(cannot_read)?;
+    crate::scene::check_regular_file(path).map_err(|e| cannot_read(path, e))?;
     let too_large = || Error::at(path, format!("texture too large: the file is over {} MiB", MAX_TEXTURE_BYTES >> 20));
-    let file = std::fs::File::open(path).map_err(|e| cannot_read(e.to_string()))?;
-    if file.metadata().map_err(|e| cannot_read(e.to_string()))?.len() > MAX_TEXTURE_BYTES {
+    let file = std::fs::File::open(path).map_err(|e| cannot_read(path, e))?;
+    if file.metadata().map_err(|e| cannot_read(path, e))?.len() > MAX_TEXTURE_BYTES {
         return Err(too_large());
     }
     // Bounded again while reading, for a file that grows after the size was read.
     let mut bytes = Vec::new();
-    file.take(MAX_TEXTURE_BYTES + 1).read_to_end(&mut bytes).map_err(|e| cannot_read(e.to_string()))?;
+    file.take(MAX_TEXTURE_BYTES + 1).read_to_end(&mut bytes).map_err(|e| cannot_read(path, e))?;
     if bytes.len() as u64 > MAX_TEXTURE_BYTES {
         return Err(too_large());
     }
