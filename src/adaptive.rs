@@ -527,6 +527,38 @@ mod tests {
         costly.pixels = vec![pixel(&[0.0, 2.0, 0.0, 2.0], 1), pixel(&[0.0, 2.0, 0.0, 2.0], 4)];
         let e = own_estimates(&costly, 0.1);
         assert!((e.deviation[0] / e.deviation[1] - 2.0).abs() < 1e-9, "{:?}", e.deviation);
+        // The variance in it is the pixel's own, shrunk towards its neighbourhood's, which
+        // counts as POOLED_WEIGHT samples. 16 samples of variance 16/15 beside a flat pixel
+        // (both pooled to 8/15): (16·16/15 + 16·8/15)/32 = 0.8 and (16·0 + 16·8/15)/32 = 4/15,
+        // over a mean of 1 with the floor 0.1.
+        assert_eq!(POOLED_WEIGHT, 16.0, "the figures below take it to be 16");
+        let mut edge = Accumulator::new(2, 1);
+        edge.pixels = vec![pixel(&[0.0, 2.0].repeat(8), 1), pixel(&[1.0; 16], 1)];
+        let e = own_estimates(&edge, 0.1);
+        for (got, variance) in e.deviation.iter().zip([0.8, 4.0 / 15.0]) {
+            let want = f64::sqrt(variance / 1.01);
+            assert!((got / want - 1.0).abs() < 1e-9, "deviations {:?}, want {want} for variance {variance}", e.deviation);
+        }
+    }
+
+    #[test]
+    fn a_pixel_needs_the_fewest_samples_that_bring_its_error_to_the_target() {
+        // The relative error after M more samples carrying the remaining weight R evenly,
+        // ρ·√(Σ w_k²/n_k + R²/M) (module docs): `need` is checked by the error it predicts.
+        let error = |w: &PassWeights, rho2: f64, m: u32| (rho2 * (w.weight_sq + (1.0 - w.weight).powi(2) / m as f64)).sqrt();
+        for (share, n, rho2, target) in [(Share::Part(0.25), 32, 1.0, 0.05f32), (Share::Part(0.5), 32, 0.4, 0.1), (Share::Part(0.1), 64, 0.3, 0.02)] {
+            let mut w = PassWeights::default();
+            w.add_pass(share, n, DVec3::ZERO);
+            let m = need(&w, n, rho2, 0.0, target, u32::MAX);
+            let (at, short) = (error(&w, rho2, m), error(&w, rho2, m - 1));
+            assert!(at <= target as f64 * (1.0 + 1e-12) && short > target as f64, "{m} samples: error {at}, one fewer {short}, target {target}");
+            assert_eq!(need(&w, n, rho2, 0.0, target, m / 2), m / 2, "never past the room");
+            assert_eq!(need(&w, n, rho2, (n + 2 * m) as f64, target, u32::MAX), 2 * m, "until the variance can be trusted");
+        }
+        // A pixel whose past passes alone are above the target can never meet it: it takes all the room.
+        let mut w = PassWeights::default();
+        w.add_pass(Share::Part(0.9), 4, DVec3::ZERO);
+        assert_eq!(need(&w, 4, 1.0, 0.0, 0.1, 500), 500);
     }
 
     #[test]
