@@ -481,6 +481,16 @@ mod tests {
     use clap::Parser;
     use std::path::Path;
 
+    /// What `fastpt scenes/<rel> --width 32 --height 32 <flags>` renders, and a bvh backend for it.
+    pub(super) fn scene_job(rel: &str, flags: &[&str]) -> (crate::cli::Job, Box<dyn Backend>) {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(rel);
+        let argv = [&["fastpt", path.to_str().unwrap(), "--width", "32", "--height", "32"], flags].concat();
+        let options = crate::cli::Cli::try_parse_from(argv).unwrap().render;
+        let job = crate::cli::prepare(&options, &crate::scene::load(&path).unwrap()).unwrap();
+        let backend = crate::accel::build(BackendKind::Bvh, &job.scene.mesh(), BuildOptions::default()).unwrap();
+        (job, backend)
+    }
+
     /// A tile's per-pixel sums, as bits.
     fn bits(sums: &[PixelSums]) -> Vec<u64> {
         let b = |m: crate::film::Moments| [m.sum.to_array(), m.sum_sq.to_array()].concat().into_iter().map(f64::to_bits);
@@ -514,12 +524,7 @@ mod tests {
         let runs = [vec![], vec!["--strategy", "light", "--sampler", "sobol"], vec!["--strategy", "bsdf", "--max-depth", "2"]];
         for rel in scenes {
             for extra in &runs {
-                let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(rel);
-                let mut argv = vec!["fastpt", path.to_str().unwrap(), "--width", "32", "--height", "32"];
-                argv.extend(extra);
-                let options = crate::cli::Cli::try_parse_from(argv).unwrap().render;
-                let job = crate::cli::prepare(&options, &crate::scene::load(&path).unwrap()).unwrap();
-                let backend = crate::accel::build(BackendKind::Bvh, &job.scene.mesh(), BuildOptions::default()).unwrap();
+                let (job, backend) = scene_job(rel, extra);
                 let mut wave = Wavefront::new(&job.scene, &job.camera, backend.as_ref(), &job.settings);
                 let mut render = |lanes: bool, pixels: &[(u32, u32)], spp: u32| {
                     wave.use_lanes = lanes;
@@ -542,11 +547,7 @@ mod tests {
     fn every_instruction_set_copy_renders_the_same_bits() {
         // Scenes with every BSDF and light kind, so every code path runs in each copy.
         for rel in ["delta-mix/delta-mix.obj", "cornell-glass/cornell-glass.obj"] {
-            let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(rel);
-            let argv = ["fastpt", path.to_str().unwrap(), "--width", "32", "--height", "32"];
-            let options = crate::cli::Cli::try_parse_from(argv).unwrap().render;
-            let job = crate::cli::prepare(&options, &crate::scene::load(&path).unwrap()).unwrap();
-            let backend = crate::accel::build(BackendKind::Bvh, &job.scene.mesh(), BuildOptions::default()).unwrap();
+            let (job, backend) = scene_job(rel, &[]);
             let (scene, camera, settings) = (&job.scene, &job.camera, &job.settings);
             let mut wave = Wavefront::new(scene, camera, backend.as_ref(), settings);
             for (x0, y0) in [(0, 0), (16, 16)] {

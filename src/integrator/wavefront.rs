@@ -554,10 +554,7 @@ fn bsdf_weight(strategy: Strategy, pdf: Pdf, light_pdf: impl FnOnce() -> f32) ->
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::accel::{BackendKind, BuildOptions};
     use crate::light::Light;
-    use clap::Parser;
-    use std::path::Path;
 
     /// `PathFeatures::emitted`, which the denoiser leaves out, is what the camera ray itself
     /// found: the environment where it misses and the light where it hits that, as they are
@@ -565,26 +562,10 @@ mod tests {
     #[test]
     fn the_emitted_feature_is_what_the_camera_ray_found() {
         const ENVIRONMENT: Vec3A = Vec3A::new(0.5, 0.25, 1.0);
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box/cornell-box.obj");
         // Further back and lower than the scene's camera, it sees the light, walls and beyond the box.
-        let argv = [
-            "fastpt",
-            path.to_str().unwrap(),
-            "--width",
-            "64",
-            "--height",
-            "64",
-            "--eye",
-            "278,100,-1100",
-            "--look-at",
-            "278,273,280",
-            "--environment",
-            "0.5,0.25,1",
-        ];
-        let options = crate::cli::Cli::try_parse_from(argv).unwrap().render;
-        let mut job = crate::cli::prepare(&options, &crate::scene::load(&path).unwrap()).unwrap();
+        let flags = ["--width", "64", "--height", "64", "--eye", "278,100,-1100", "--look-at", "278,273,280", "--environment", "0.5,0.25,1"];
+        let (mut job, backend) = crate::integrator::tests::scene_job("cornell-box/cornell-box.obj", &flags);
         job.settings.features = true;
-        let backend = crate::accel::build(BackendKind::Bvh, &job.scene.mesh(), BuildOptions::default()).unwrap();
         let mut wave = Wavefront::new(&job.scene, &job.camera, backend.as_ref(), &job.settings);
         let pixels = crate::camera::pixels_in_blocks(0..64, 0..64);
         let paths: Vec<(u32, u32)> = (0..pixels.len() as u32).map(|slot| (slot, 0)).collect();
