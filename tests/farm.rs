@@ -81,6 +81,29 @@ fn a_resumed_render_is_one_render() {
     assert_eq!(header.samples, 0..40, "the resumed state was written back");
 }
 
+/// A shard's state (samples A..N) resumes to A..M, and a state that already holds `--spp`
+/// samples resumes to itself: both as the README says, and both still one render.
+#[test]
+fn a_resumed_shard_and_a_complete_state_are_one_render() {
+    let dir = temp_dir("farm-resume-shard");
+    let scene = scene_path("cornell-box/cornell-box.obj");
+    let (head, tail) = (dir.join("head.fpst"), dir.join("tail.fpst"));
+    render(&scene, &["--samples", "0..8", "--state", path(&head)]);
+    render(&scene, &["--samples", "8..20", "--state", path(&tail)]);
+    render(&scene, &["--resume", path(&tail), "--spp", "40", "-o", path(&dir.join("tail.exr")), "--state", path(&tail)]);
+    assert_eq!(fastpt::state::read_header(&tail).unwrap().samples, 8..40, "the resumed shard was written back");
+    let (merged, single) = (dir.join("merged.exr"), dir.join("single.exr"));
+    let out = merge(&[head, tail], &["-o", path(&merged)]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    render(&scene, &["--spp", "40", "-o", path(&single)]);
+    assert!(std::fs::read(&merged).unwrap() == std::fs::read(&single).unwrap(), "samples 0..8 and 8..20 resumed to 40 differ from 40");
+
+    let (full, again) = (dir.join("full.fpst"), dir.join("again.exr"));
+    render(&scene, &["--spp", "40", "--state", path(&full), "-o", path(&dir.join("full.exr"))]);
+    render(&scene, &["--resume", path(&full), "--spp", "40", "-o", path(&again)]);
+    assert!(std::fs::read(&again).unwrap() == std::fs::read(&single).unwrap(), "a state of 40 spp resumed to 40 differs from 40");
+}
+
 #[test]
 fn a_killed_render_resumes_from_its_last_checkpoint() {
     let dir = temp_dir("farm-killed");
