@@ -137,6 +137,12 @@ fn write_state(path: &std::path::Path, header: &Header, film: &Accumulator) -> R
     state::write(path, &header, film)
 }
 
+/// Whether a checkpoint is due at `now`: `interval` seconds or more after the `last` one
+/// was written (or the render started).
+fn checkpoint_due(interval: f64, last: Instant, now: Instant) -> bool {
+    now.saturating_duration_since(last).as_secs_f64() >= interval
+}
+
 /// Runs `plan`: renders its samples and writes its state at the end, and at every checkpoint.
 pub fn render(plan: Plan, job: &Job, backend: &dyn Backend, progress: &(dyn Fn(Progress) + Sync)) -> Result<(Film, RenderStats), Error> {
     let Plan { film, header, state, checkpoint } = plan;
@@ -144,7 +150,7 @@ pub fn render(plan: Plan, job: &Job, backend: &dyn Backend, progress: &(dyn Fn(P
     let mut failed = None;
     let mut observe = |_: &integrator::PassReport, film: &Accumulator| {
         if let (Some(path), Some(interval)) = (&state, checkpoint) {
-            if last.elapsed().as_secs_f64() >= interval {
+            if checkpoint_due(interval, last, Instant::now()) {
                 if let Err(e) = write_state(path, &header, film) {
                     failed = Some(e);
                     return ControlFlow::Break(());
@@ -175,6 +181,15 @@ mod tests {
         for bad in ["16", "5..5", "6..5", "a..4", "-1..4", "0..4294967296"] {
             assert!(parse_samples(bad).is_err(), "{bad}");
         }
+    }
+
+    #[test]
+    fn a_checkpoint_is_due_once_its_interval_has_passed() {
+        let (start, second) = (Instant::now(), std::time::Duration::from_secs(1));
+        assert!(!checkpoint_due(2.0, start, start), "at once");
+        assert!(!checkpoint_due(2.0, start, start + second), "half way");
+        assert!(checkpoint_due(2.0, start, start + 2 * second), "at the interval");
+        assert!(checkpoint_due(2.0, start, start + 3 * second), "past it");
     }
 
     #[test]
