@@ -302,6 +302,12 @@ mod tests {
         assert!(refusal(&huge).contains("image size 4294967295x2"));
         huge[12..16].copy_from_slice(&4096u32.to_le_bytes());
         assert!(refusal(&huge).contains("truncated render state"), "a size the file is too short for");
+        // The size limit is the CLI's: MAX_PIXELS itself is a size, one pixel more is not.
+        huge[12..16].copy_from_slice(&((crate::cli::MAX_PIXELS / 2) as u32).to_le_bytes());
+        assert!(refusal(&huge).contains("truncated render state"), "{}", refusal(&huge));
+        huge[12..16].copy_from_slice(&((crate::cli::MAX_PIXELS / 2 + 1) as u32).to_le_bytes());
+        assert!(refusal(&huge).contains("image size 16777217x2"), "{}", refusal(&huge));
+        assert!(refusal(&MAGIC).contains("truncated render state: 8 bytes"), "the magic alone");
         // A pixel whose count disagrees with the header, with a valid checksum.
         let mut miscounted = good[..good.len() - CHECKSUM_BYTES].to_vec();
         miscounted[HEADER_BYTES + PIXEL_BYTES] += 1;
