@@ -115,3 +115,40 @@ fn renders_without_feature_layers_record_no_features() {
     let film = render_bvh(&path, &["--width", "8", "--height", "8", "--spp", "1"]).0;
     assert!(film.features.is_none());
 }
+
+/// A texture reaches the albedo where the OBJ's texture coordinates put it, with v = 0 at
+/// the image's bottom row (as in Mitsuba and pbrt): the texels' quadrants end up in the image
+/// quadrants that a right-handed camera (image right is −x) and the face's `vt`s imply.
+#[test]
+fn a_textures_quadrants_land_where_its_texture_coordinates_put_them() {
+    let (red, green, blue, white) = ([255, 0, 0], [0, 255, 0], [0, 0, 255], [255, 255, 255]);
+    // 4×4 texels, each quadrant 2×2 of one colour, so that bilinear lookups inside a
+    // quadrant are that colour exactly. Row 0 is the file's top.
+    let texture = image::RgbImage::from_fn(4, 4, |x, y| {
+        image::Rgb(match (x < 2, y < 2) {
+            (true, true) => red,
+            (false, true) => green,
+            (true, false) => blue,
+            (false, false) => white,
+        })
+    });
+    // A square at z = 3, ±1 in x and y, with u along +x and v along +y.
+    let obj = "v -1 -1 3\nv 1 -1 3\nv 1 1 3\nv -1 1 3\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nusemtl tex\nf 1/1 2/2 3/3\nf 1/1 3/3 4/4\n";
+    let path = scene("features-texture", obj, "newmtl tex\nmap_Kd tex.png\n");
+    texture.save(path.with_file_name("tex.png")).unwrap();
+    let size = 32u32;
+    let film = render_bvh(&path, &[&["--width", "32", "--height", "32", "--spp", "4"][..], &FEATURES[..]].concat()).0;
+    let f = features(&film);
+    // Image right is world −x (small u) and image top is +y (large v, the file's top rows).
+    let quadrants = [((0, 0), green), ((1, 0), red), ((0, 1), white), ((1, 1), blue)];
+    for ((qx, qy), texel) in quadrants {
+        let expected = Vec3A::from_array(texel.map(|c| c as f32 / 255.0));
+        // Pixels about each quadrant's centre, well inside the square (it spans pixels 1.4 to 30.6).
+        for y in (6..10).map(|k| k + qy * size / 2) {
+            for x in (6..10).map(|k| k + qx * size / 2) {
+                let albedo = f.albedo[(y * size + x) as usize];
+                assert!((albedo - expected).abs().max_element() < 1e-5, "pixel ({x}, {y}): albedo {albedo}, texel {expected}");
+            }
+        }
+    }
+}
