@@ -314,6 +314,17 @@ mod tests {
         let sum = xxh3_64(&miscounted);
         miscounted.extend_from_slice(&sum.to_le_bytes());
         assert!(refusal(&miscounted).contains("pixel (1, 0) holds 8 samples, not the 7 of samples 5..12"), "{}", refusal(&miscounted));
+        // Rays: at most 2^32 − 1 per sample, which a pixel may reach exactly.
+        let with_rays = |rays: u64| {
+            let mut bytes = good[..good.len() - CHECKSUM_BYTES].to_vec();
+            let at = HEADER_BYTES + 2 * PIXEL_BYTES + BUFFER_BYTES;
+            bytes[at..at + 8].copy_from_slice(&rays.to_le_bytes());
+            let sum = xxh3_64(&bytes);
+            [bytes, sum.to_le_bytes().to_vec()].concat()
+        };
+        std::fs::write(&damaged, with_rays(7 * u32::MAX as u64)).unwrap();
+        assert_eq!(read(&damaged).unwrap().1.pixels[2].rays, 7 * u32::MAX as u64, "the most rays 7 samples can trace");
+        assert!(refusal(&with_rays(7 * u32::MAX as u64 + 1)).contains("pixel (2, 0) traced 30064771066 rays in 7 samples"));
         std::fs::remove_dir_all(&dir).unwrap();
     }
     #[test]
