@@ -106,5 +106,13 @@ mod tests {
         assert!(e.contains("x.mtl:1"), "{e}");
         let e = parse(Path::new("x.mtl"), "newmtl a\nKe nan 1 1\n").unwrap_err().to_string();
         assert!(e.contains("not a finite number"), "{e}");
+        // An illumination model is an integer from 0 to 10: both ends are, 2.5 and 11 are not.
+        for good in ["0", "10"] {
+            assert!(parse(Path::new("x.mtl"), &format!("newmtl a\nillum {good}\n")).is_ok(), "illum {good}");
+        }
+        for bad in ["2.5", "11", "-1"] {
+            let e = parse(Path::new("x.mtl"), &format!("newmtl a\nillum {bad}\n")).unwrap_err().to_string();
+            assert!(e.contains("x.mtl:2: illum: expects an integer model 0..10"), "illum {bad}: {e}");
+        }
     }
 }
