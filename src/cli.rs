@@ -416,6 +416,12 @@ pub fn prepare(options: &Options, desc: &SceneDesc) -> Result<Job, Error> {
     if let Some(warning) = scene.precision_warning(desc_camera.eye) {
         eprintln!("fastpt: warning: {obj}: {warning}");
     }
+    for m in &desc.materials {
+        let unread = crate::material::unread_textures(&m.mtl);
+        if !unread.is_empty() {
+            eprintln!("fastpt: warning: {obj}: material `{}`: {} not read (fastpt reads only map_Kd)", m.mtl.name, unread.join(", "));
+        }
+    }
     if scene.default_environment {
         eprintln!("fastpt: note: {obj}: the scene has no light; using a uniform white environment");
     }

@@ -24,7 +24,8 @@
 //! - Glass: exact unpolarized Fresnel, total internal reflection, and `Ni 1` is invisible. The
 //!   front (the side the triangle's winding faces) is outside, so closed meshes must be wound
 //!   outwards. Radiance is scaled by 1/η² on entering and η² on leaving, as in Mitsuba.
-//! - Not read: `Ka`, `d`/`Tr`, `Tf`, `map_Ks`, `map_Ns`, `map_d` and bump maps.
+//! - Not read: `Ka`, `d`/`Tr`, `Tf`, and the texture maps other than `map_Kd` (`map_Ka`,
+//!   `map_Ks`, `map_Ns`, `map_d` and bump maps), which `unread_textures` names for a warning.
 
 use crate::bsdf::Bsdf;
 use crate::error::Error;
@@ -195,6 +196,19 @@ impl Default for Material {
         let surface = Surface::Phong { kd: Texture::Constant(Vec3A::splat(DEFAULT_ALBEDO)), ks: Vec3A::ZERO, exponent: DEFAULT_SHININESS };
         Material::new("(default)".into(), surface, None)
     }
+}
+
+/// The texture statements of `mtl` that fastpt does not read (the module documentation's
+/// "Not read"), as the MTL spells them, so that a scene using them can say so.
+pub fn unread_textures(mtl: &tobj::Material) -> Vec<&'static str> {
+    let maps = [
+        ("map_Ka", &mtl.ambient_texture),
+        ("map_Ks", &mtl.specular_texture),
+        ("map_Ns", &mtl.shininess_texture),
+        ("map_d", &mtl.dissolve_texture),
+        ("bump map", &mtl.normal_texture),
+    ];
+    maps.iter().filter(|(_, file)| file.is_some()).map(|&(statement, _)| statement).collect()
 }
 
 impl Material {

@@ -75,6 +75,23 @@ fn a_good_render_writes_the_image_and_one_summary_line() {
     assert!(stdout.starts_with("16x8, 2 spp,") && stdout.contains("Mrays/s") && stdout.contains("0 non-finite"), "{stdout}");
     let image = image::open(&out).unwrap();
     assert_eq!((image.width(), image.height()), (16, 8));
+    assert!(!err.contains("not read"), "{err}");
+}
+
+/// Texture statements fastpt does not read are named in one warning per material, and the
+/// render goes on; a material without them gets none.
+#[test]
+fn unread_texture_statements_are_named_in_a_warning() {
+    let dir = temp_dir("cli-unread-textures");
+    let obj = format!("mtllib s.mtl\nusemtl a\n{TRIANGLE}usemtl b\nf 1 3 2\n");
+    let scene = write_scene(&dir, &obj, Some("newmtl a\nKd 0.5\nmap_Ks -s 2 2 1 spec.png\nmap_d alpha.png\nbump n.png\nnewmtl b\nKd 0.5\n"));
+    let out = dir.join("out.png");
+    let run = fastpt(&[scene.to_str().unwrap(), "-o", out.to_str().unwrap(), "--width", "8", "--height", "8", "--spp", "1"]);
+    let err = stderr(&run);
+    assert_eq!(run.status.code(), Some(0), "{err}");
+    assert!(err.contains("s.obj: material `a`: map_Ks, map_d, bump map not read (fastpt reads only map_Kd)"), "{err}");
+    assert_eq!(err.matches("not read").count(), 1, "material b has nothing unread: {err}");
+    assert!(out.exists());
 }
 
 /// The render settings `flags` resolve to for `scene`, whose sidecar `s.toml` is `toml`.
