@@ -308,19 +308,21 @@ mod tests {
         huge[12..16].copy_from_slice(&((crate::cli::MAX_PIXELS / 2 + 1) as u32).to_le_bytes());
         assert!(refusal(&huge).contains("image size 16777217x2"), "{}", refusal(&huge));
         assert!(refusal(&MAGIC).contains("truncated render state: 8 bytes"), "the magic alone");
-        // A pixel whose count disagrees with the header, with a valid checksum.
-        let mut miscounted = good[..good.len() - CHECKSUM_BYTES].to_vec();
-        miscounted[HEADER_BYTES + PIXEL_BYTES] += 1;
-        let sum = xxh3_64(&miscounted);
-        miscounted.extend_from_slice(&sum.to_le_bytes());
+        // `good` with its body edited and the checksum made valid again, so that the check
+        // behind the checksum is what refuses it.
+        let resealed = |edit: &dyn Fn(&mut Vec<u8>)| {
+            let mut body = good[..good.len() - CHECKSUM_BYTES].to_vec();
+            edit(&mut body);
+            let sum = checksum(&body);
+            [body, sum.to_le_bytes().to_vec()].concat()
+        };
+        // A pixel whose count disagrees with the header.
+        let miscounted = resealed(&|body| body[HEADER_BYTES + PIXEL_BYTES] += 1);
         assert!(refusal(&miscounted).contains("pixel (1, 0) holds 8 samples, not the 7 of samples 5..12"), "{}", refusal(&miscounted));
         // Rays: at most 2^32 − 1 per sample, which a pixel may reach exactly.
         let with_rays = |rays: u64| {
-            let mut bytes = good[..good.len() - CHECKSUM_BYTES].to_vec();
             let at = HEADER_BYTES + 2 * PIXEL_BYTES + BUFFER_BYTES;
-            bytes[at..at + 8].copy_from_slice(&rays.to_le_bytes());
-            let sum = xxh3_64(&bytes);
-            [bytes, sum.to_le_bytes().to_vec()].concat()
+            resealed(&|body| body[at..at + 8].copy_from_slice(&rays.to_le_bytes()))
         };
         std::fs::write(&damaged, with_rays(7 * u32::MAX as u64)).unwrap();
         assert_eq!(read(&damaged).unwrap().1.pixels[2].rays, 7 * u32::MAX as u64, "the most rays 7 samples can trace");
