@@ -329,4 +329,36 @@ mod tests {
         let lights = LightCollection::new(vec![faint, bright], 0, LightSelect::Power, 1.0);
         assert!(lights.pmf(0) > 0.0, "a light that could never be sampled biases the image");
     }
+
+    #[test]
+    fn selection_by_power_follows_each_kind_of_light() {
+        // Each kind beside a point light of intensity 1 (power 4π), in a scene of radius 2:
+        // q_other / q_point is the ratio of their powers (channel means; (1, 2, 3) has mean 2).
+        let (radius, rgb) = (2.0f64, Vec3A::new(1.0, 2.0, 3.0));
+        let pi = std::f64::consts::PI;
+        // The spot's power, ∫ intensity · falloff dω = 2π ∫ falloff(cos θ) d(cos θ), by the
+        // midpoint rule.
+        let steps = 100_000;
+        let falloff: f64 =
+            (0..steps).map(|i| smoothstep(0.5, 0.9, (-1.0 + 2.0 * (i as f64 + 0.5) / steps as f64) as f32) as f64).sum::<f64>() * 2.0 / steps as f64;
+        let cases = [
+            ("triangle", Light::Triangle { tri: 0, p: [Vec3A::ZERO, Vec3A::X, Vec3A::Y], n: Vec3A::Z, area: 0.5, radiance: rgb }, pi * 0.5 * 2.0),
+            (
+                "spot",
+                Light::Spot { position: Vec3A::ZERO, axis: Vec3A::Z, intensity: rgb, cos_falloff_start: 0.9, cos_cutoff: 0.5 },
+                2.0 * pi * falloff * 2.0,
+            ),
+            // pbrt-v4: a directional light's power through the scene's bounding disk, an
+            // environment's through that disk from every direction.
+            ("directional", Light::Directional { direction: Vec3A::NEG_Z, irradiance: rgb }, pi * radius * radius * 2.0),
+            ("environment", Light::Environment { radiance: rgb }, 4.0 * pi * pi * radius * radius * 2.0),
+        ];
+        for (name, light, power) in cases {
+            let point = Light::Point { position: Vec3A::ONE, intensity: Vec3A::ONE };
+            let lights = LightCollection::new(vec![point, light], 1, LightSelect::Power, radius as f32);
+            let ratio = lights.pmf(1) as f64 / lights.pmf(0) as f64;
+            let want = power / (4.0 * pi);
+            assert!((ratio / want - 1.0).abs() < 1e-4, "{name}: q ratio {ratio}, want {want}");
+        }
+    }
 }
