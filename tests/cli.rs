@@ -159,3 +159,52 @@ fn a_closed_output_pipe_ends_fastpt_without_a_panic() {
     assert!(!stderr(&out).contains("panicked"), "{}", stderr(&out));
     assert_eq!(out.status.signal(), Some(libc::SIGPIPE), "{:?}", out.status);
 }
+
+/// Each limit of a flag holds exactly: the last accepted value is accepted, the next one is
+/// refused, whether clap or `prepare` checks it.
+#[test]
+fn flags_at_their_limits_are_accepted_and_one_step_past_refused() {
+    use clap::Parser;
+    let dir = temp_dir("cli-limits");
+    let scene = write_scene(&dir, TRIANGLE, None);
+    let desc = fastpt::scene::load(&scene).unwrap();
+    let prepared = |flags: &[&str]| {
+        let argv = [&["fastpt", scene.to_str().unwrap()], flags].concat();
+        let options = fastpt::cli::Cli::try_parse_from(argv).map_err(|e| e.to_string())?.render;
+        fastpt::cli::prepare(&options, &desc).map_err(|e| e.to_string())
+    };
+    let accepted: &[&[&str]] = &[
+        &["--fov", "1e-3"],
+        &["--fov", "179.9"],
+        // Exactly `MAX_PIXELS`.
+        &["--width", "8192", "--height", "4096"],
+        &["--target-error", "0.01", "--min-spp", "8", "--spp", "8"],
+        &["--time", "1e-9"],
+        &["--environment", "0,0,0"],
+        &["--point-light", "0,1,0:0,0,0"],
+    ];
+    for flags in accepted {
+        if let Err(e) = prepared(flags) {
+            panic!("{flags:?} refused: {e}");
+        }
+    }
+    let refused: &[(&[&str], &str)] = &[
+        (&["--fov", "0"], "field of view"),
+        (&["--fov", "180"], "field of view"),
+        (&["--width", "8193", "--height", "4096"], "limit"),
+        (&["--target-error", "0.01", "--min-spp", "7"], "--min-spp"),
+        (&["--target-error", "0.01", "--min-spp", "9", "--spp", "8"], "more than spp"),
+        (&["--time", "0"], "not a positive number"),
+        (&["--environment", "0,-1e-30,0"], "non-negative"),
+        (&["--point-light", "0,1,0:0,-1e-30,0"], "non-negative"),
+    ];
+    for (flags, needle) in refused {
+        match prepared(flags) {
+            Ok(_) => panic!("{flags:?} accepted"),
+            Err(e) => assert!(e.contains(needle), "{flags:?}: `{e}` does not say `{needle}`"),
+        }
+    }
+    let aovs = |list: &str| prepared(&["--aov", list]).unwrap().aovs;
+    assert!(aovs("none").is_empty());
+    assert_eq!(aovs("variance, spp,variance"), [fastpt::film::Aov::Variance, fastpt::film::Aov::Spp]);
+}
