@@ -542,6 +542,22 @@ mod tests {
     }
 
     #[test]
+    fn a_pixels_neighbours_estimate_averages_their_moments_and_costs() {
+        // A 3×1 image: the middle pixel's neighbours are the two outer ones, of mean 1, equal
+        // variance and 1 and 3 rays a sample (cost 2 on average); the outer pixels' only
+        // neighbour is the middle one, at 7 rays a sample. No pixel's own samples count.
+        let mut film = Accumulator::new(3, 1);
+        film.pixels = vec![pixel(&[0.0, 2.0, 0.0, 2.0], 1), pixel(&[5.0; 4], 7), pixel(&[0.0, 2.0, 0.0, 2.0], 3)];
+        let e = neighbours_estimates(&film, 0.1);
+        let variance = film.pixels[0].samples.moments().variance();
+        let want = relative_variance(DVec3::ONE, variance, 0.1);
+        assert!((e.relative_variance[1] / want - 1.0).abs() < 1e-12, "{:?}, want {want}", e.relative_variance);
+        assert!((e.deviation[1] / (want / 2.0).sqrt() - 1.0).abs() < 1e-12, "{:?}", e.deviation);
+        // The middle pixel has no variance: a relative variance of 0 wherever it is the only neighbour.
+        assert_eq!((e.relative_variance[0], e.relative_variance[2]), (0.0, 0.0));
+    }
+
+    #[test]
     fn a_pixel_needs_the_fewest_samples_that_bring_its_error_to_the_target() {
         // The relative error after M more samples carrying the remaining weight R evenly,
         // ρ·√(Σ w_k²/n_k + R²/M) (module docs): `need` is checked by the error it predicts.
