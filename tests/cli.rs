@@ -94,13 +94,19 @@ fn unread_texture_statements_are_named_in_a_warning() {
     assert!(out.exists());
 }
 
+/// The job `flags` resolve to for `scene`, loaded as `desc`, or the error clap or `prepare`
+/// gives.
+fn prepared(scene: &std::path::Path, desc: &fastpt::scene::SceneDesc, flags: &[&str]) -> Result<fastpt::cli::Job, String> {
+    use clap::Parser;
+    let argv = [&["fastpt", scene.to_str().unwrap()], flags].concat();
+    let options = fastpt::cli::Cli::try_parse_from(argv).map_err(|e| e.to_string())?.render;
+    fastpt::cli::prepare(&options, desc).map_err(|e| e.to_string())
+}
+
 /// The render settings `flags` resolve to for `scene`, whose sidecar `s.toml` is `toml`.
 fn settings(scene: &std::path::Path, toml: &str, flags: &[&str]) -> fastpt::integrator::RenderSettings {
-    use clap::Parser;
     std::fs::write(scene.with_file_name("s.toml"), toml).unwrap();
-    let argv = [&["fastpt", scene.to_str().unwrap()], flags].concat();
-    let options = fastpt::cli::Cli::try_parse_from(argv).unwrap().render;
-    fastpt::cli::prepare(&options, &fastpt::scene::load(scene).unwrap()).unwrap().settings
+    prepared(scene, &fastpt::scene::load(scene).unwrap(), flags).unwrap().settings
 }
 
 #[test]
@@ -164,15 +170,10 @@ fn a_closed_output_pipe_ends_fastpt_without_a_panic() {
 /// refused, whether clap or `prepare` checks it.
 #[test]
 fn flags_at_their_limits_are_accepted_and_one_step_past_refused() {
-    use clap::Parser;
     let dir = temp_dir("cli-limits");
     let scene = write_scene(&dir, TRIANGLE, None);
     let desc = fastpt::scene::load(&scene).unwrap();
-    let prepared = |flags: &[&str]| {
-        let argv = [&["fastpt", scene.to_str().unwrap()], flags].concat();
-        let options = fastpt::cli::Cli::try_parse_from(argv).map_err(|e| e.to_string())?.render;
-        fastpt::cli::prepare(&options, &desc).map_err(|e| e.to_string())
-    };
+    let job = |flags: &[&str]| prepared(&scene, &desc, flags);
     let accepted: &[&[&str]] = &[
         &["--fov", "1e-3"],
         &["--fov", "179.9"],
@@ -184,7 +185,7 @@ fn flags_at_their_limits_are_accepted_and_one_step_past_refused() {
         &["--point-light", "0,1,0:0,0,0"],
     ];
     for flags in accepted {
-        if let Err(e) = prepared(flags) {
+        if let Err(e) = job(flags) {
             panic!("{flags:?} refused: {e}");
         }
     }
@@ -199,12 +200,12 @@ fn flags_at_their_limits_are_accepted_and_one_step_past_refused() {
         (&["--point-light", "0,1,0:0,-1e-30,0"], "non-negative"),
     ];
     for (flags, needle) in refused {
-        match prepared(flags) {
+        match job(flags) {
             Ok(_) => panic!("{flags:?} accepted"),
             Err(e) => assert!(e.contains(needle), "{flags:?}: `{e}` does not say `{needle}`"),
         }
     }
-    let aovs = |list: &str| prepared(&["--aov", list]).unwrap().aovs;
+    let aovs = |list: &str| job(&["--aov", list]).unwrap().aovs;
     assert!(aovs("none").is_empty());
     assert_eq!(aovs("variance, spp,variance"), [fastpt::film::Aov::Variance, fastpt::film::Aov::Spp]);
 }

@@ -137,7 +137,8 @@ fn a_textures_quadrants_land_where_its_texture_coordinates_put_them() {
     let path = scene("features-texture", obj, "newmtl tex\nmap_Kd tex.png\n");
     texture.save(path.with_file_name("tex.png")).unwrap();
     let size = 32u32;
-    let film = render_bvh(&path, &[&["--width", "32", "--height", "32", "--spp", "4"][..], &FEATURES[..]].concat()).0;
+    let side = size.to_string();
+    let film = render_bvh(&path, &[&["--width", &side, "--height", &side, "--spp", "4"][..], &FEATURES[..]].concat()).0;
     let f = features(&film);
     // Image right is world −x (small u) and image top is +y (large v, the file's top rows).
     let quadrants = [((0, 0), green), ((1, 0), red), ((0, 1), white), ((1, 1), blue)];
