@@ -126,6 +126,26 @@ mod tests {
         assert!(got < 0.9, "independent noise is dissimilar: {got}");
     }
 
+    /// An independent implementation: scikit-image 0.26 with the paper's settings,
+    /// `structural_similarity(srgb(a), srgb(b), gaussian_weights=True, sigma=1.5,
+    /// use_sample_covariance=False, data_range=1.0, K1=0.01, K2=0.03)`, on two grey images
+    /// (luminance = the grey value): the formulas below over
+    /// `x, y = np.meshgrid(np.arange(17), np.arange(13))`, times 0.001 where x < 9, so that C1
+    /// decides the luminance term in the dark half. `srgb` is the sRGB encoding.
+    #[test]
+    fn agrees_with_scikit_image() {
+        let (w, h) = (17, 13);
+        let grey = |f: fn(usize, usize) -> f32| -> Vec<Vec3A> {
+            (0..w * h).map(|i| (i % w, i / w)).map(|(x, y)| Vec3A::splat(f(x, y) * if x < 9 { 0.001 } else { 1.0 })).collect()
+        };
+        let a = grey(|x, y| ((x * 7 + y * 13) % 17) as f32 / 16.0);
+        let b = grey(|x, y| ((x * 5 + y * 3) % 11) as f32 / 10.0 * 0.8 + 0.1 * (x as f32 / 16.0));
+        let want = 0.771_894_633_955_786_8;
+        let got = ssim(&a, &b, w, h).unwrap();
+        // The displayed values are f32 here and f64 there: 1.5e-8 apart on x86-64.
+        assert!((got - want).abs() < 1e-6, "{got} vs scikit-image's {want}");
+    }
+
     #[test]
     fn more_noise_scores_lower_and_displayed_values_clamp() {
         let clean = noisy(32, 32, 5, 0.0);

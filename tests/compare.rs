@@ -180,3 +180,30 @@ fn error_image_has_the_documented_size_a_colour_bar_and_row_0_at_the_top() {
     let leftovers: Vec<_> = std::fs::read_dir(&dir).unwrap().flatten().filter(|e| e.file_name().to_string_lossy().ends_with(".tmp")).collect();
     assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
 }
+
+/// The SSIM line: `ssim::ssim` (checked against scikit-image in its unit tests) of the R, G, B
+/// layer, when the image holds an 11×11 window; no line for a smaller image or another layer.
+#[test]
+fn ssim_is_printed_for_an_rgb_layer_a_window_wide() {
+    let dir = temp_dir("compare-ssim");
+    let (a, b) = (dir.join("a.exr"), dir.join("b.exr"));
+    let (w, h) = (17, 13);
+    let ramp: Vec<f32> = (0..w * h).map(|i| (i % w) as f32 / w as f32).collect();
+    let stripes: Vec<f32> = ramp.iter().enumerate().map(|(i, v)| v * if i / w % 3 == 0 { 0.5 } else { 1.0 }).collect();
+    let with_spp = |r: &[f32], g: &[f32], b: &[f32]| [rgb(r, g, b), vec![("spp.Y", vec![4.0; w * h])]].concat();
+    write_exr(&a, (w, h), &with_spp(&ramp, &stripes, &ramp));
+    write_exr(&b, (w, h), &with_spp(&ramp, &ramp, &stripes));
+    let pixels = |r: &[f32], g: &[f32], b: &[f32]| -> Vec<glam::Vec3A> { (0..w * h).map(|i| glam::Vec3A::new(r[i], g[i], b[i])).collect() };
+    let want = fastpt::ssim::ssim(&pixels(&ramp, &stripes, &ramp), &pixels(&ramp, &ramp, &stripes), w, h).unwrap();
+    assert!(want < 0.99, "the pair differs: {want}");
+    let stdout = |args: &[&str]| {
+        let out = fastpt(args);
+        assert_eq!(out.status.code(), Some(0), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let main = stdout(&["compare", path(&a), path(&b)]);
+    assert!(main.contains(&format!("SSIM {want:.6} (sRGB luminance, 11×11 Gaussian window)")), "want SSIM {want:.6}: {main}");
+    assert!(!stdout(&["compare", path(&a), path(&b), "--layer", "spp"]).contains("SSIM"), "one channel: no SSIM");
+    let (a, b) = write_pair(&dir);
+    assert!(!stdout(&["compare", path(&a), path(&b)]).contains("SSIM"), "2×2: no SSIM");
+}
