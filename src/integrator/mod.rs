@@ -336,7 +336,8 @@ struct Rate {
 ///   fits. Without a target every pixel's share shrinks alike. With one, `adaptive::plan`
 ///   shares it out, and once the time left is at most twice a pass, it all goes to one pass,
 ///   every unfinished pixel's last. The first pass always runs, so every pixel has at least
-///   one sample.
+///   one sample; under a time budget or a checkpoint interval it takes one sample a pixel,
+///   to measure the rate.
 fn next_pass(settings: &RenderSettings, film: &mut Accumulator, elapsed: f64, rate: Option<Rate>) -> Option<Pass> {
     let left = settings.time.map(|time| (time - elapsed, time * MAX_PASS_FRACTION));
     let budget = match (left, rate) {
@@ -367,6 +368,13 @@ fn next_pass(settings: &RenderSettings, film: &mut Accumulator, elapsed: f64, ra
         None => n.max(1),
     };
     let mut count = wanted.min(settings.spp.saturating_sub(n));
+    // Under a time limit, a film that already holds samples (a resumed shard, a `converge`
+    // budget after the last) would double them in a pass as long as the render that made
+    // them, past the budget or the checkpoint interval: until a pass has measured the rate,
+    // one sample a pixel.
+    if rate.is_none() && (settings.time.is_some() || settings.pass_seconds.is_some()) {
+        count = count.min(1);
+    }
     if let (Some(limit), Some(rate), None) = (settings.pass_seconds, rate, &settings.adaptive) {
         // At least one sample per pixel, so the render always gets on.
         count = count.min(((limit / rate.sample / film.pixels.len() as f64) as u32).max(1));
@@ -495,6 +503,27 @@ mod tests {
     fn bits(sums: &[PixelSums]) -> Vec<u64> {
         let b = |m: crate::film::Moments| [m.sum.to_array(), m.sum_sq.to_array()].concat().into_iter().map(f64::to_bits);
         sums.iter().flat_map(|s| b(s.samples.moments())).collect()
+    }
+
+    #[test]
+    fn a_time_limit_makes_the_first_pass_of_a_continued_film_one_sample() {
+        let rate = Rate { sample: 1e-6, ray: 1e-7 };
+        let pass = |settings: &RenderSettings, held: u32, rate: Option<Rate>| {
+            let mut film = Accumulator::new(4, 2);
+            film.pixels.iter_mut().for_each(|p| p.samples.count = held);
+            next_pass(settings, &mut film, 0.0, rate).map(|p| p.counts)
+        };
+        let plain = RenderSettings { spp: 1024, ..RenderSettings::default() };
+        let timed = RenderSettings { time: Some(10.0), ..plain.clone() };
+        let checkpointed = RenderSettings { pass_seconds: Some(10.0), ..plain.clone() };
+        // Without a time limit the samples double; 512 held at 10 µs for a pass of 8 pixels
+        // fit either limit once the rate is measured.
+        assert_eq!(pass(&plain, 512, None), Some(vec![512; 8]));
+        for settings in [&timed, &checkpointed] {
+            assert_eq!(pass(settings, 512, None), Some(vec![1; 8]), "{settings:?}");
+            assert_eq!(pass(settings, 512, Some(rate)), Some(vec![512; 8]), "{settings:?}");
+            assert_eq!(pass(settings, 0, None), Some(vec![1; 8]), "a fresh film: {settings:?}");
+        }
     }
 
     #[test]
