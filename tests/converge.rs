@@ -9,8 +9,17 @@ fn fastpt(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_fastpt")).args(args).output().expect("the binary runs")
 }
 
-/// (variant, spp, relMSE) per CSV row.
-fn read_csv(path: &std::path::Path) -> Vec<(String, f64, f64)> {
+/// A CSV row's fields that the tests read.
+#[derive(Debug)]
+struct Row {
+    variant: String,
+    budget: f64,
+    seconds: f64,
+    spp: f64,
+    rel_mse: f64,
+}
+
+fn read_csv(path: &std::path::Path) -> Vec<Row> {
     let text = std::fs::read_to_string(path).unwrap();
     let mut lines = text.lines();
     assert_eq!(lines.next(), Some(CSV_HEADER));
@@ -18,7 +27,8 @@ fn read_csv(path: &std::path::Path) -> Vec<(String, f64, f64)> {
         .map(|line| {
             let fields: Vec<&str> = line.split(',').collect();
             assert_eq!(fields.len(), 8, "{line}");
-            (fields[0].to_string(), fields[3].parse().unwrap(), fields[5].parse().unwrap())
+            let number = |i: usize| fields[i].parse().unwrap();
+            Row { variant: fields[0].to_string(), budget: number(1), seconds: number(2), spp: number(3), rel_mse: number(5) }
         })
         .collect()
 }
@@ -51,7 +61,7 @@ fn unbiased_relmse_falls_as_one_over_spp_and_truncated_levels_off() {
     assert_eq!(out.status.code(), Some(0), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
     assert!(dir.join("c-reference.exr").exists() && dir.join("c.png").exists(), "{stdout}");
     let rows = read_csv(&csv);
-    let curve = |name: &str| -> Vec<(f64, f64)> { rows.iter().filter(|r| r.0 == name).map(|r| (r.1, r.2)).collect() };
+    let curve = |name: &str| -> Vec<(f64, f64)> { rows.iter().filter(|r| r.variant == name).map(|r| (r.spp, r.rel_mse)).collect() };
     let (mis, depth1) = (curve("mis"), curve("depth1"));
     assert_eq!((mis.len(), depth1.len()), (6, 6), "{rows:?}");
     assert_eq!(mis.iter().map(|p| p.0).collect::<Vec<_>>(), [4.0, 8.0, 16.0, 32.0, 64.0, 128.0]);
@@ -61,6 +71,73 @@ fn unbiased_relmse_falls_as_one_over_spp_and_truncated_levels_off() {
     assert!(last > mis[5].1, "depth 1 misses indirect light, so its error must stay above MIS's: {depth1:?} vs {mis:?}");
     assert!(previous / last < 1.5 && last / previous < 1.5, "depth 1 should plateau at its bias: {depth1:?}");
     assert!(stdout.contains("efficiency"), "{stdout}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// `--times`: a uniform variant goes on from budget to budget, so its render time is
+/// cumulative; an adaptive one renders each budget afresh. Either way a row's seconds are its
+/// budget, less at most the pass that did not fit or more by an overshot pass: the bounds
+/// below are a factor of 2, wide for a loaded machine, and budgets 1.5× apart, so that time
+/// left over from the previous budget (b − s) falls outside them.
+#[test]
+fn time_budgets_give_rows_of_that_render_time() {
+    let dir = temp_dir("converge-times");
+    let csv = dir.join("c.csv");
+    let scene = scene_path("cornell-box/cornell-box.obj");
+    let budgets = [0.2, 0.3, 0.45];
+    let out = fastpt(&[
+        "converge",
+        scene.to_str().unwrap(),
+        "--width",
+        "16",
+        "--height",
+        "16",
+        "--reference-spp",
+        "64",
+        "--times",
+        "0.2,0.3,0.45",
+        "--variant",
+        "uniform=--strategy mis",
+        "--variant",
+        "adaptive=--target-error 1e-6",
+        "-o",
+        csv.to_str().unwrap(),
+        "-q",
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(0), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    let rows = read_csv(&csv);
+    for variant in ["uniform", "adaptive"] {
+        let rows: Vec<&Row> = rows.iter().filter(|r| r.variant == variant).collect();
+        assert_eq!(rows.iter().map(|r| r.budget).collect::<Vec<_>>(), budgets, "{variant}: {rows:?}");
+        for r in &rows {
+            assert!(r.seconds >= 0.5 * r.budget && r.seconds <= 2.0 * r.budget, "{variant}: {r:?}");
+            assert!(r.spp >= 1.0 && r.rel_mse.is_finite(), "{variant}: {r:?}");
+        }
+    }
+    // A 16×16 image takes 16 spp (the render default) in a few milliseconds: a budget must
+    // not stop there.
+    let uniform: Vec<&Row> = rows.iter().filter(|r| r.variant == "uniform").collect();
+    assert!(uniform.windows(2).all(|w| w[1].spp > w[0].spp) && uniform[0].spp > 16.0, "{uniform:?}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The rendered reference takes seed + 1000: with the variants' own seed, a variant at the
+/// reference's spp would be the reference itself, at relMSE 0, and lower budgets would share
+/// its first samples, an error estimate too low.
+#[test]
+fn the_rendered_reference_has_a_seed_of_its_own() {
+    let dir = temp_dir("converge-seed");
+    let csv = dir.join("c.csv");
+    let scene = scene_path("cornell-box/cornell-box.obj");
+    let args =
+        ["converge", scene.to_str().unwrap(), "--width", "8", "--height", "8", "--reference-spp", "4", "--spp", "4", "-o", csv.to_str().unwrap()];
+    let out = fastpt(&[&args[..], &["--seed", "7"]].concat());
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(0), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("at 4 spp, seed 1007"), "{stdout}");
+    let rows = read_csv(&csv);
+    assert!(rows.len() == 1 && rows[0].rel_mse > 0.0, "{rows:?}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
