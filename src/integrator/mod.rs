@@ -369,7 +369,7 @@ fn next_pass(settings: &RenderSettings, film: &mut Accumulator, elapsed: f64, ra
     };
     let mut count = wanted.min(settings.spp.saturating_sub(n));
     // Under a time limit, a film that already holds samples (a resumed shard, a `converge`
-    // budget after the last) would double them in a pass as long as the render that made
+    // budget after an earlier one) would double them in a pass as long as the render that made
     // them, past the budget or the checkpoint interval: until a pass has measured the rate,
     // one sample a pixel.
     if rate.is_none() && (settings.time.is_some() || settings.pass_seconds.is_some()) {
@@ -516,8 +516,8 @@ mod tests {
         let plain = RenderSettings { spp: 1024, ..RenderSettings::default() };
         let timed = RenderSettings { time: Some(10.0), ..plain.clone() };
         let checkpointed = RenderSettings { pass_seconds: Some(10.0), ..plain.clone() };
-        // Without a time limit the samples double; 512 held at 10 µs for a pass of 8 pixels
-        // fit either limit once the rate is measured.
+        // Without a time limit the samples double. With one, they double once the rate is
+        // measured: 512 more for each of 8 pixels at 1 µs a sample is 4 ms, well within 10 s.
         assert_eq!(pass(&plain, 512, None), Some(vec![512; 8]));
         for settings in [&timed, &checkpointed] {
             assert_eq!(pass(settings, 512, None), Some(vec![1; 8]), "{settings:?}");
