@@ -577,6 +577,33 @@ mod tests {
         assert_eq!(need(&w, 4, 1.0, 0.0, 0.1, 500), 500);
     }
 
+    /// A last pass gives each open pixel at least the samples that keep its samples' weights
+    /// even, `R·n/W` (at most `n`); when the budget pays for only half of those, each pixel's
+    /// least count halves, not only the cheapest ones'.
+    #[test]
+    fn a_last_budget_too_small_for_the_least_counts_halves_each() {
+        let settings = Adaptive { target_error: 1e-6, error_floor: 0.1, min_spp: 8 };
+        let mut rng = Pcg32::new(5);
+        // Alternate pixels 100× noisier: the allocation by r/√c alone favours them.
+        let draw = |i: usize, rng: &mut Pcg32| 1.0 + (if i.is_multiple_of(2) { 0.01 } else { 1.0 }) * rng.next_f32();
+        let mut film = Accumulator::new(4, 4);
+        for (i, p) in film.pixels.iter_mut().enumerate() {
+            *p = pixel(&(0..8).map(|_| draw(i, &mut rng)).collect::<Vec<_>>(), 1);
+        }
+        weigh_pilot(&mut film, &settings, 1 << 20, Some(Budget { pass: 400.0, total: 2000.0 }));
+        let first = plan(&film, &settings, 1 << 20, Some(Budget { pass: 400.0, total: 2000.0 })).unwrap();
+        take(&mut film, &first, &mut rng, &draw);
+        let weights = film.weights.as_ref().unwrap();
+        let least: Vec<f64> =
+            film.pixels.iter().zip(weights).map(|(p, w)| ((1.0 - w.weight) * p.count() as f64 / w.weight).ceil().min(p.count() as f64)).collect();
+        // One ray a sample, so the least counts cost their sum in rays.
+        let budget = least.iter().sum::<f64>() / 2.0;
+        let last = plan(&film, &settings, 1 << 20, Some(Budget { pass: budget, total: budget })).unwrap();
+        for (i, (&count, &least)) in last.counts.iter().zip(&least).enumerate() {
+            assert!(count as f64 >= (least / 2.0).floor().max(1.0), "pixel {i}: {count} samples of its least {least}: {last:?}");
+        }
+    }
+
     #[test]
     fn the_last_pass_of_a_budget_spends_every_weight() {
         let settings = Adaptive { target_error: 1e-6, error_floor: 0.1, min_spp: 8 };
