@@ -3,6 +3,7 @@
 
 use crate::common::{scene_path, temp_dir};
 use fastpt::converge::{log_log_slope, CSV_HEADER};
+use std::path::Path;
 use std::process::{Command, Output};
 
 fn fastpt(args: &[&str]) -> Output {
@@ -19,7 +20,7 @@ struct Row {
     rel_mse: f64,
 }
 
-fn read_csv(path: &std::path::Path) -> Vec<Row> {
+fn read_csv(path: &Path) -> Vec<Row> {
     let text = std::fs::read_to_string(path).unwrap();
     let mut lines = text.lines();
     assert_eq!(lines.next(), Some(CSV_HEADER));
@@ -33,34 +34,25 @@ fn read_csv(path: &std::path::Path) -> Vec<Row> {
         .collect()
 }
 
+/// `fastpt converge` on the Cornell box with `flags`, writing `dir/c.csv`: its stdout and CSV
+/// rows, once it has exited 0.
+fn converge(dir: &Path, flags: &[&str]) -> (String, Vec<Row>) {
+    let scene = scene_path("cornell-box/cornell-box.obj");
+    let csv = dir.join("c.csv");
+    let out = fastpt(&[&["converge", scene.to_str().unwrap()][..], flags, &["-o", csv.to_str().unwrap()]].concat());
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert_eq!(out.status.code(), Some(0), "{flags:?}: {stdout}{}", String::from_utf8_lossy(&out.stderr));
+    let rows = read_csv(&csv);
+    (stdout, rows)
+}
+
 #[test]
 fn unbiased_relmse_falls_as_one_over_spp_and_truncated_levels_off() {
     let dir = temp_dir("converge-slope");
-    let csv = dir.join("c.csv");
-    let scene = scene_path("cornell-box/cornell-box.obj");
-    let out = fastpt(&[
-        "converge",
-        scene.to_str().unwrap(),
-        "--width",
-        "32",
-        "--height",
-        "32",
-        "--reference-spp",
-        "1024",
-        "--spp",
-        "4,8,16,32,64,128",
-        "--variant",
-        "mis=--strategy mis",
-        "--variant",
-        "depth1=--max-depth 1",
-        "-o",
-        csv.to_str().unwrap(),
-        "-q",
-    ]);
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(out.status.code(), Some(0), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    let flags = ["--width", "32", "--height", "32", "--reference-spp", "1024", "--spp", "4,8,16,32,64,128"];
+    let variants = ["--variant", "mis=--strategy mis", "--variant", "depth1=--max-depth 1", "-q"];
+    let (stdout, rows) = converge(&dir, &[&flags[..], &variants].concat());
     assert!(dir.join("c-reference.exr").exists() && dir.join("c.png").exists(), "{stdout}");
-    let rows = read_csv(&csv);
     let curve = |name: &str| -> Vec<(f64, f64)> { rows.iter().filter(|r| r.variant == name).map(|r| (r.spp, r.rel_mse)).collect() };
     let (mis, depth1) = (curve("mis"), curve("depth1"));
     assert_eq!((mis.len(), depth1.len()), (6, 6), "{rows:?}");
@@ -82,31 +74,11 @@ fn unbiased_relmse_falls_as_one_over_spp_and_truncated_levels_off() {
 #[test]
 fn time_budgets_give_rows_of_that_render_time() {
     let dir = temp_dir("converge-times");
-    let csv = dir.join("c.csv");
-    let scene = scene_path("cornell-box/cornell-box.obj");
     let budgets = [0.2, 0.3, 0.45];
-    let out = fastpt(&[
-        "converge",
-        scene.to_str().unwrap(),
-        "--width",
-        "16",
-        "--height",
-        "16",
-        "--reference-spp",
-        "64",
-        "--times",
-        "0.2,0.3,0.45",
-        "--variant",
-        "uniform=--strategy mis",
-        "--variant",
-        "adaptive=--target-error 1e-6",
-        "-o",
-        csv.to_str().unwrap(),
-        "-q",
-    ]);
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(out.status.code(), Some(0), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
-    let rows = read_csv(&csv);
+    let times = budgets.map(|b: f64| b.to_string()).join(",");
+    let flags = ["--width", "16", "--height", "16", "--reference-spp", "64", "--times", &times];
+    let variants = ["--variant", "uniform=--strategy mis", "--variant", "adaptive=--target-error 1e-6", "-q"];
+    let (_, rows) = converge(&dir, &[&flags[..], &variants].concat());
     for variant in ["uniform", "adaptive"] {
         let rows: Vec<&Row> = rows.iter().filter(|r| r.variant == variant).collect();
         assert_eq!(rows.iter().map(|r| r.budget).collect::<Vec<_>>(), budgets, "{variant}: {rows:?}");
@@ -128,15 +100,8 @@ fn time_budgets_give_rows_of_that_render_time() {
 #[test]
 fn the_rendered_reference_has_a_seed_of_its_own() {
     let dir = temp_dir("converge-seed");
-    let csv = dir.join("c.csv");
-    let scene = scene_path("cornell-box/cornell-box.obj");
-    let args =
-        ["converge", scene.to_str().unwrap(), "--width", "8", "--height", "8", "--reference-spp", "4", "--spp", "4", "-o", csv.to_str().unwrap()];
-    let out = fastpt(&[&args[..], &["--seed", "7"]].concat());
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(out.status.code(), Some(0), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    let (stdout, rows) = converge(&dir, &["--width", "8", "--height", "8", "--reference-spp", "4", "--spp", "4", "--seed", "7"]);
     assert!(stdout.contains("at 4 spp, seed 1007"), "{stdout}");
-    let rows = read_csv(&csv);
     assert!(rows.len() == 1 && rows[0].rel_mse > 0.0, "{rows:?}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
