@@ -578,7 +578,7 @@ mod tests {
     }
 
     /// A last pass gives each open pixel at least the samples that keep its samples' weights
-    /// even, `R·n/W` (at most `n`); when the budget pays for only half of those, each pixel's
+    /// even, `R·n/W` (at most `n`, at least 1); when the budget pays for only half of those, each pixel's
     /// least count halves, not only the cheapest ones'.
     #[test]
     fn a_last_budget_too_small_for_the_least_counts_halves_each() {
@@ -594,8 +594,12 @@ mod tests {
         let first = plan(&film, &settings, 1 << 20, Some(Budget { pass: 400.0, total: 2000.0 })).unwrap();
         take(&mut film, &first, &mut rng, &draw);
         let weights = film.weights.as_ref().unwrap();
-        let least: Vec<f64> =
-            film.pixels.iter().zip(weights).map(|(p, w)| ((1.0 - w.weight) * p.count() as f64 / w.weight).ceil().min(p.count() as f64)).collect();
+        let least: Vec<f64> = film
+            .pixels
+            .iter()
+            .zip(weights)
+            .map(|(p, w)| ((1.0 - w.weight) * p.count() as f64 / w.weight).ceil().min(p.count() as f64).max(1.0))
+            .collect();
         // One ray a sample, so the least counts cost their sum in rays.
         let budget = least.iter().sum::<f64>() / 2.0;
         let last = plan(&film, &settings, 1 << 20, Some(Budget { pass: budget, total: budget })).unwrap();
