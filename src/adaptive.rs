@@ -608,6 +608,56 @@ mod tests {
         }
     }
 
+    /// A pixel that is done takes nothing more, in the last pass of a budget or before it, and
+    /// the progress line's "converged" counts it.
+    #[test]
+    fn a_pixel_done_early_takes_no_more_and_counts_as_converged() {
+        let settings = Adaptive { target_error: 1e-6, error_floor: 0.1, min_spp: 8 };
+        let mut rng = Pcg32::new(5);
+        let draw = |i: usize, rng: &mut Pcg32| (i as f32 + 1.0) * rng.next_f32();
+        let mut film = Accumulator::new(4, 4);
+        for (i, p) in film.pixels.iter_mut().enumerate() {
+            *p = pixel(&(0..8).map(|_| draw(i, &mut rng)).collect::<Vec<_>>(), 1);
+        }
+        weigh_pilot(&mut film, &settings, 1 << 20, Some(Budget { pass: 400.0, total: 2000.0 }));
+        // Pixel 5 spends the rest of its weight in a pass of its own.
+        let mut own = Plan { counts: vec![0; 16], shares: vec![Share::Rest; 16], converged: 0 };
+        own.counts[5] = 8;
+        take(&mut film, &own, &mut rng, &draw);
+        for budget in [Budget { pass: 400.0, total: 1600.0 }, Budget { pass: 1600.0, total: 1600.0 }] {
+            let next = plan(&film, &settings, 1 << 20, Some(budget)).unwrap();
+            assert_eq!(next.converged, 1, "{budget:?}: {next:?}");
+            assert!(next.counts.iter().enumerate().all(|(i, &c)| (c == 0) == (i == 5)), "{budget:?}: {next:?}");
+        }
+    }
+
+    /// Shares follow `r/√c` clamped to within `ALLOCATION_RANGE` of the open pixels' mean: a
+    /// closed pixel's deviation does not move that mean, and an unknown (infinite) one takes the
+    /// top of the range.
+    #[test]
+    fn shares_follow_the_deviation_clamped_about_the_open_pixels_mean() {
+        let mut film = Accumulator::new(6, 1);
+        for p in &mut film.pixels {
+            *p = pixel(&[1.0; 8], 1);
+        }
+        // The open pixels' mean is (1 + 1 + 1 + 10) / 4 = 3.25, so the range is [1.625, 6.5].
+        let deviation = [1.0, 1.0, 1.0, 10.0, f64::INFINITY, 1000.0];
+        let open = [true, true, true, true, true, false];
+        let budget = 10_000;
+        let shares = relmse_optimal(&film, &deviation, &open, 1 << 20, budget as f64, false, None);
+        assert_eq!(shares[5], 0, "a closed pixel takes nothing: {shares:?}");
+        // Each open pixel's total is α times its clamped deviation, less than a sample lost to
+        // the floor (about 900 and 3650 samples here).
+        let totals: Vec<f64> = shares.iter().map(|&s| s as f64 + 8.0).collect();
+        assert!((totals[3] - totals[4]).abs() <= 1.0, "{shares:?}");
+        for low in &totals[..3] {
+            assert!((totals[3] / low - 4.0).abs() < 0.01, "{shares:?}");
+        }
+        // Spent to within the five floors' samples and the bisection's 10⁻⁴ of α (one ray here).
+        let spent: u32 = shares.iter().sum();
+        assert!(spent <= budget && spent >= budget - 6, "{spent} of {budget}: {shares:?}");
+    }
+
     #[test]
     fn the_last_pass_of_a_budget_spends_every_weight() {
         let settings = Adaptive { target_error: 1e-6, error_floor: 0.1, min_spp: 8 };
