@@ -577,21 +577,31 @@ mod tests {
         assert_eq!(need(&w, 4, 1.0, 0.0, 0.1, 500), 500);
     }
 
+    /// The budget tests' first budget: 2000 rays, 400 of them in the next pass.
+    const FIRST_BUDGET: Budget = Budget { pass: 400.0, total: 2000.0 };
+
+    /// The settings of the budget tests, and a 4×4 film of 8 pilot samples a pixel (drawn by
+    /// `draw`, one ray each) weighed for `FIRST_BUDGET`.
+    fn budgeted_pilot(draw: &dyn Fn(usize, &mut Pcg32) -> f32) -> (Adaptive, Accumulator, Pcg32) {
+        let settings = Adaptive { target_error: 1e-6, error_floor: 0.1, min_spp: 8 };
+        let mut rng = Pcg32::new(5);
+        let mut film = Accumulator::new(4, 4);
+        for (i, p) in film.pixels.iter_mut().enumerate() {
+            *p = pixel(&(0..8).map(|_| draw(i, &mut rng)).collect::<Vec<_>>(), 1);
+        }
+        weigh_pilot(&mut film, &settings, 1 << 20, Some(FIRST_BUDGET));
+        (settings, film, rng)
+    }
+
     /// A last pass gives each open pixel at least the samples that keep its samples' weights
     /// even, `R·n/W` (at most `n`, at least 1); when the budget pays for only half of those, each pixel's
     /// least count halves, not only the cheapest ones'.
     #[test]
     fn a_last_budget_too_small_for_the_least_counts_halves_each() {
-        let settings = Adaptive { target_error: 1e-6, error_floor: 0.1, min_spp: 8 };
-        let mut rng = Pcg32::new(5);
         // Alternate pixels 100× noisier: the allocation by r/√c alone favours them.
         let draw = |i: usize, rng: &mut Pcg32| 1.0 + (if i.is_multiple_of(2) { 0.01 } else { 1.0 }) * rng.next_f32();
-        let mut film = Accumulator::new(4, 4);
-        for (i, p) in film.pixels.iter_mut().enumerate() {
-            *p = pixel(&(0..8).map(|_| draw(i, &mut rng)).collect::<Vec<_>>(), 1);
-        }
-        weigh_pilot(&mut film, &settings, 1 << 20, Some(Budget { pass: 400.0, total: 2000.0 }));
-        let first = plan(&film, &settings, 1 << 20, Some(Budget { pass: 400.0, total: 2000.0 })).unwrap();
+        let (settings, mut film, mut rng) = budgeted_pilot(&draw);
+        let first = plan(&film, &settings, 1 << 20, Some(FIRST_BUDGET)).unwrap();
         take(&mut film, &first, &mut rng, &draw);
         let weights = film.weights.as_ref().unwrap();
         let least: Vec<f64> = film
@@ -612,14 +622,8 @@ mod tests {
     /// the progress line's "converged" counts it.
     #[test]
     fn a_pixel_done_early_takes_no_more_and_counts_as_converged() {
-        let settings = Adaptive { target_error: 1e-6, error_floor: 0.1, min_spp: 8 };
-        let mut rng = Pcg32::new(5);
         let draw = |i: usize, rng: &mut Pcg32| (i as f32 + 1.0) * rng.next_f32();
-        let mut film = Accumulator::new(4, 4);
-        for (i, p) in film.pixels.iter_mut().enumerate() {
-            *p = pixel(&(0..8).map(|_| draw(i, &mut rng)).collect::<Vec<_>>(), 1);
-        }
-        weigh_pilot(&mut film, &settings, 1 << 20, Some(Budget { pass: 400.0, total: 2000.0 }));
+        let (settings, mut film, mut rng) = budgeted_pilot(&draw);
         // Pixel 5 spends the rest of its weight in a pass of its own.
         let mut own = Plan { counts: vec![0; 16], shares: vec![Share::Rest; 16], converged: 0 };
         own.counts[5] = 8;
@@ -660,16 +664,10 @@ mod tests {
 
     #[test]
     fn the_last_pass_of_a_budget_spends_every_weight() {
-        let settings = Adaptive { target_error: 1e-6, error_floor: 0.1, min_spp: 8 };
-        let mut rng = Pcg32::new(5);
         let draw = |i: usize, rng: &mut Pcg32| (i as f32 + 1.0) * rng.next_f32();
-        let mut film = Accumulator::new(4, 4);
-        for (i, p) in film.pixels.iter_mut().enumerate() {
-            *p = pixel(&(0..8).map(|_| draw(i, &mut rng)).collect::<Vec<_>>(), 1);
-        }
-        weigh_pilot(&mut film, &settings, 1 << 20, Some(Budget { pass: 400.0, total: 2000.0 }));
+        let (settings, mut film, mut rng) = budgeted_pilot(&draw);
         assert!(film.weights.as_ref().unwrap().iter().all(|w| !w.done() && w.weight > 0.0));
-        let first = plan(&film, &settings, 1 << 20, Some(Budget { pass: 400.0, total: 2000.0 })).unwrap();
+        let first = plan(&film, &settings, 1 << 20, Some(FIRST_BUDGET)).unwrap();
         assert!(first.counts.iter().sum::<u32>() <= 400 && first.shares.iter().all(|s| matches!(s, Share::Part(_))), "{first:?}");
         take(&mut film, &first, &mut rng, &draw);
         let last = plan(&film, &settings, 1 << 20, Some(Budget { pass: 1600.0, total: 1600.0 })).unwrap();
