@@ -9,6 +9,7 @@ use crate::camera::Camera;
 use crate::film::{Accumulator, Buffer, FeatureSums, Film, PassWeights, PixelSums, Share};
 use crate::sampler::Sampler;
 use crate::scene::Scene;
+use crossbeam_utils::CachePadded;
 use rayon::prelude::*;
 use std::ops::ControlFlow;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -156,7 +157,10 @@ pub fn render_observed(
     let (w, h) = (camera.width, camera.height);
     let tiles_x = w.div_ceil(TILE);
     let tiles: Vec<(u32, u32)> = (0..tiles_x * h.div_ceil(TILE)).map(|t| ((t % tiles_x) * TILE, (t / tiles_x) * TILE)).collect();
-    let workers: Vec<Mutex<Worker>> = (0..pool.current_num_threads()).map(|_| Mutex::new(Worker::new(scene, camera, backend, settings))).collect();
+    // Padded: unpadded, one cache line held a worker's job buffers and the start of the next
+    // worker's lanes, which every Lambertian vertex writes.
+    let workers: Vec<CachePadded<Mutex<Worker>>> =
+        (0..pool.current_num_threads()).map(|_| CachePadded::new(Mutex::new(Worker::new(scene, camera, backend, settings)))).collect();
     assert_eq!((film.width, film.height), (w, h), "the film must have the camera's size");
     assert!(settings.adaptive.is_none() || film.pixels.iter().all(|p| p.count() == 0), "adaptive renders start afresh");
     let mut stats = RenderStats::default();
